@@ -1,0 +1,126 @@
+"""Live inference: one object per method that a session calls once per step.
+
+``LiveBelief.observe(step)`` advances the robot's belief (N particles) using steps 1..t only and,
+when a d_chi model and the human's pose are given, the belief perspective-taking streams: one
+simulated human per particle, whose views d_chi renders from that particle's y-hat and whose
+belief the same inference network and prior track. Dialogue and robot actions are common ground,
+so the human streams receive the same message/query/action inputs as the robot.
+
+Sampling uses the object's own random stream, so two objects never disturb each other and the
+same seed gives the same particles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from leapt.models.base import WorldModel
+from leapt.perspective import PerspectiveModel
+from leapt.spec import by_role
+
+
+def _as_batch(x, n: int = 1) -> Tensor:
+    t = torch.as_tensor(np.asarray(x)) if not isinstance(x, Tensor) else x
+    return t.unsqueeze(0).expand(n, *t.shape)
+
+
+class LiveBelief:
+    """Causal belief state of one method over an episode (call :meth:`reset` between episodes)."""
+
+    def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0, track_human: bool = True):
+        self.model, self.perspective, self.n, self.seed = model.eval(), perspective, n, seed
+        if perspective is not None:
+            perspective.eval()
+        self.track_human = track_human and perspective is not None
+        self.input_names = [s.name for s in model.input_specs]
+        self.pose_names = [s.name for s in by_role(model.specs, "pose")]
+        self.other_pose_names = [s.name for s in by_role(model.specs, "other_pose")]
+        self.view_names = [s.name for s in model.ego_targets if s.kind == "image"]
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (optionally with a new seed)."""
+        if seed is not None:
+            self.seed = seed
+        self._rng = torch.Generator().manual_seed(self.seed).get_state()
+        self.robot = self.model.init_belief(self.n, streams=1)
+        self.human = self.model.init_belief(self.n, streams=self.n)
+        self.t = 0
+
+    def _run(self, fn):
+        with torch.random.fork_rng(devices=[]):
+            torch.set_rng_state(self._rng)
+            with torch.no_grad():
+                out = fn()
+            self._rng = torch.get_rng_state()
+        return out
+
+    def observe(self, step: dict) -> dict[str, Tensor]:
+        """One step's arrays ``{name: array of spec.shape}`` (inputs, plus the human pose for
+        belief PT); returns the robot's belief particles ``{latent: [n, ...]}``."""
+        missing = [k for k in self.input_names if k not in step]
+        if missing:
+            raise KeyError(f"observe() is missing inputs {missing}")
+
+        def go():
+            inputs = {k: _as_batch(step[k]) for k in self.input_names}
+            self.robot = self.model.observe(self.robot, inputs)
+            if self.track_human and all(k in step for k in self.other_pose_names) and self.other_pose_names:
+                self._observe_human(inputs, step)
+            return self.robot["particles"]
+
+        out = self._run(go)
+        self.t += 1
+        return out
+
+    def _human_pose(self, pose, n: int) -> Tensor:
+        return _as_batch(pose, n).float().reshape(n, -1)
+
+    def _observe_human(self, inputs: dict[str, Tensor], step: dict) -> None:
+        n = self.n
+        pose = torch.cat([_as_batch(step[k], n).float().reshape(n, -1) for k in self.other_pose_names], -1)
+        views = self.perspective.render(self.model.decode_world(self.robot["particles"]), pose)
+        human = {k: v.expand(n, *v.shape[1:]) for k, v in inputs.items()}
+        human.update(views)
+        # the human's own pose takes the place of the robot's in the human's inference inputs
+        offset = 0
+        for k in self.pose_names:
+            d = int(np.prod(human[k].shape[1:]))
+            human[k] = pose[:, offset : offset + d].reshape(human[k].shape)
+            offset += d
+        self.human = self.model.observe(self.human, human)
+
+    def _need_step(self) -> None:
+        if self.t == 0:
+            raise RuntimeError("call observe() at least once before sampling")
+
+    def sample_world(self, n: int | None = None) -> dict[str, Tensor]:
+        """Task-complete samples ``{name: uint8 [n, H, W, C]}`` from the robot's belief."""
+        self._need_step()
+        k = self._count(n)
+        return self._run(lambda: self.model.decode_world({a: b[:k] for a, b in self.robot["particles"].items()}))
+
+    def predict_human_view(self, pose, n: int | None = None) -> dict[str, Tensor]:
+        """What the human at ``pose`` sees (visual PT): ``{ego image name: uint8 [n, H, W, C]}``."""
+        self._need_step()
+        if self.perspective is None:
+            raise RuntimeError("predict_human_view needs a perspective model (d_chi)")
+        k = self._count(n)
+        ys = self.sample_world(k)
+        return self._run(lambda: self.perspective.render(ys, self._human_pose(pose, k)))
+
+    def predict_human_belief(self, n: int | None = None) -> dict[str, Tensor]:
+        """Task-complete samples from the simulated human's belief (belief PT), ``[n, ...]``."""
+        if not self.track_human or self.human["t"] == 0:
+            raise RuntimeError("predict_human_belief needs a perspective model and the human pose in every observe() step")
+        k = self._count(n)
+        return self._run(lambda: self.model.decode_world({a: b[:k] for a, b in self.human["particles"].items()}))
+
+    def _count(self, n: int | None) -> int:
+        k = self.n if n is None else n
+        if not 1 <= k <= self.n:
+            raise ValueError(f"asked for {k} samples; this LiveBelief holds {self.n} particles")
+        return k
+

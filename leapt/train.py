@@ -1,0 +1,218 @@
+"""ELBO training loop and checkpoints.
+
+A checkpoint carries everything needed to rebuild and trust the model: task, method, model config,
+preset, modality specs, code version, the dataset checksum, a content checksum over the weights,
+and (for resuming) the optimizer and random states. Long runs save every ``ckpt_every`` epochs
+and resume from the last one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+import leapt
+from leapt.data import EpisodeBatches, check_specs, to_batch
+from leapt.dataset_io import Dataset
+from leapt.models import METHODS, ModelConfig, build_model
+from leapt.perspective import PerspectiveModel
+from leapt.presets import TrainPreset
+from leapt.spec import ModalitySpec
+
+CHECKPOINT_FORMAT = 1
+MODULES: tuple[str, ...] = (*METHODS, "perspective")  #: what a checkpoint can hold
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, or made for another task, method or code version."""
+
+
+def code_version() -> str:
+    """``leapt.__version__`` plus the git commit when known (informational; only the version is checked)."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).parent)
+        sha = rev.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{leapt.__version__}+g{sha}" if sha else leapt.__version__
+
+
+def content_checksum(state_dict: dict[str, torch.Tensor]) -> str:
+    """sha256 over parameter names, dtypes, shapes and bytes, in name order."""
+    h = hashlib.sha256()
+    for k in sorted(state_dict):
+        t = state_dict[k].detach().cpu().contiguous()
+        h.update(f"{k}|{t.dtype}|{tuple(t.shape)}".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def build_module(method: str, specs: list[ModalitySpec], cfg: ModelConfig) -> nn.Module:
+    """A world model of ``method`` or, for ``perspective``, the d_chi model."""
+    if method == "perspective":
+        return PerspectiveModel(specs, cfg)
+    return build_model(method, specs, cfg)
+
+
+def save_checkpoint(path: str | Path, module: nn.Module, meta: dict, optimizer: torch.optim.Optimizer | None = None, extra: dict | None = None) -> Path:
+    """Write atomically (temp file + rename) so a crash never leaves a torn checkpoint."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sd = {k: v.detach().cpu().clone() for k, v in module.state_dict().items()}
+    ck = dict(meta)
+    ck.update(format=CHECKPOINT_FORMAT, leapt_version=leapt.__version__, code_version=code_version(), state_dict=sd, content_checksum=content_checksum(sd))
+    if optimizer is not None:
+        ck["optimizer"] = optimizer.state_dict()
+    ck.update(extra or {})
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(ck, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path: str | Path, task: str | None = None, method: str | None = None) -> dict:
+    """Load and verify a checkpoint dict; one-sentence :class:`CheckpointError` on any mismatch."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint; train it with `leapt-study train`")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncation shows up as zip/pickle/EOF errors of several kinds
+        raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({type(err).__name__}); delete it and retrain") from None
+    if not isinstance(ck, dict) or "state_dict" not in ck:
+        raise CheckpointError(f"{path}: not a leapt checkpoint (no state_dict)")
+    if ck.get("format") != CHECKPOINT_FORMAT or ck.get("leapt_version") != leapt.__version__:
+        raise CheckpointError(
+            f"{path}: made by leapt {ck.get('leapt_version')!r} (format {ck.get('format')!r}), this code is "
+            f"{leapt.__version__!r} (format {CHECKPOINT_FORMAT}); retrain it"
+        )
+    if task is not None and ck.get("task") != task:
+        raise CheckpointError(f"{path}: checkpoint is for task {ck.get('task')!r}, not {task!r}")
+    if method is not None and ck.get("method") != method:
+        raise CheckpointError(f"{path}: checkpoint is for method {ck.get('method')!r}, not {method!r}")
+    if content_checksum(ck["state_dict"]) != ck.get("content_checksum"):
+        raise CheckpointError(f"{path}: weights do not match the stored content checksum; the file was altered, retrain it")
+    return ck
+
+
+def load_checkpoint(path: str | Path, task: str | None = None, method: str | None = None) -> tuple[nn.Module, dict]:
+    """Rebuild the module stored at ``path``; returns (module in eval mode, checkpoint dict)."""
+    ck = read_checkpoint(path, task, method)
+    try:
+        specs = [ModalitySpec.from_dict(d) for d in ck["specs"]]
+        module = build_module(ck["method"], specs, ModelConfig.from_dict(ck["config"]))
+        module.load_state_dict(ck["state_dict"])
+    except (KeyError, ValueError, RuntimeError) as err:
+        raise CheckpointError(f"{Path(path)}: cannot rebuild the model ({str(err).splitlines()[0]}); retrain it") from None
+    return module.eval(), ck
+
+
+def _metrics_str(m: dict[str, float]) -> dict[str, str]:
+    return {k: f"{v:.3g}" for k, v in m.items()}
+
+
+@torch.no_grad()
+def evaluate(module: nn.Module, ds: Dataset, episodes: np.ndarray, batch_size: int, bf16: bool, seed: int = 0) -> dict[str, float]:
+    """Mean metrics over held-out episodes (eval mode, seeded so repeated calls agree)."""
+    if len(episodes) == 0:
+        return {}
+    module.eval()
+    totals: dict[str, float] = {}
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        for i in range(0, len(episodes), batch_size):
+            idx = episodes[i : i + batch_size]
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                _, m = module.loss(to_batch(ds, idx))
+            for k, v in m.items():
+                totals[k] = totals.get(k, 0.0) + v * len(idx)
+    module.train()
+    return {k: v / len(episodes) for k, v in totals.items()}
+
+
+def train(
+    method: str,
+    ds: Dataset,
+    train_idx: np.ndarray,
+    val_idx: np.ndarray,
+    cfg: ModelConfig,
+    preset: TrainPreset,
+    path: str | Path,
+    seed: int = 0,
+    resume: bool = True,
+    progress: bool = True,
+    epochs: int | None = None,
+) -> dict:
+    """Train ``method`` (or ``perspective``) on whole-episode batches; checkpoints to ``path``.
+
+    Resumes from ``path`` when it holds an unfinished run of the same task, method, config,
+    preset, seed and dataset; returns the final checkpoint's metadata (history included)."""
+    path = Path(path)
+    task = ds.manifest.get("task", "unknown")
+    check_specs(ds, ds.specs, f"dataset for {task}")
+    from leapt.dataset_io import arrays_checksum
+
+    data_sum = ds.manifest.get("checksum") or arrays_checksum(ds.arrays)
+    epochs = preset.epochs if epochs is None else epochs
+    meta = {
+        "task": task, "method": method, "config": cfg.to_dict(), "preset": preset.to_dict(), "seed": seed,
+        "specs": [s.to_dict() for s in ds.specs], "dataset_checksum": data_sum, "epochs": epochs,
+        "train_episodes": [int(i) for i in train_idx], "val_episodes": [int(i) for i in val_idx],
+    }
+    torch.manual_seed(seed)
+    module = build_module(method, ds.specs, cfg).train()
+    opt = torch.optim.Adam(module.parameters(), lr=preset.lr)
+    batches = EpisodeBatches(ds, train_idx, preset.batch_size, seed)
+    start, history = 0, []
+
+    if resume and path.is_file():
+        old = read_checkpoint(path)
+        same = all(old.get(k) == v for k, v in meta.items())
+        if same:
+            module.load_state_dict(old["state_dict"])
+            opt.load_state_dict(old["optimizer"])
+            torch.set_rng_state(old["torch_rng"])
+            batches.rng.bit_generator.state = old["batch_rng"]
+            start, history = old["epoch"], list(old["history"])
+            if old.get("finished"):
+                return {k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}
+
+    steps = len(batches) * (epochs - start)
+    bar = _progress(steps, f"{task}/{method}", progress)
+    step = start * len(batches)
+    for epoch in range(start, epochs):
+        for batch in batches.epoch():
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=preset.bf16):
+                loss, m = module.loss(batch)
+            if not math.isfinite(float(loss.detach())):
+                raise FloatingPointError(f"{task}/{method}: loss became {float(loss.detach())} at step {step}; lower the learning rate")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(module.parameters(), preset.grad_clip)
+            opt.step()
+            step += 1
+            bar.update(1)
+            bar.set_postfix(_metrics_str(m), refresh=False)
+        last = epoch + 1 == epochs
+        if (epoch + 1) % preset.ckpt_every == 0 or last:
+            val = evaluate(module, ds, val_idx, preset.batch_size, preset.bf16)
+            history.append({"epoch": epoch + 1, "step": step, "train": m, "val": val})
+            extra = {"epoch": epoch + 1, "step": step, "finished": last, "history": history,
+                     "torch_rng": torch.get_rng_state(), "batch_rng": batches.rng.bit_generator.state}
+            save_checkpoint(path, module, meta, opt, extra)
+    bar.close()
+    ck = read_checkpoint(path)
+    return {k: v for k, v in ck.items() if k not in ("state_dict", "optimizer")}
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, dynamic_ncols=True, leave=True)

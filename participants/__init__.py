@@ -1,0 +1,1 @@
+"""Participants of a study: scripted Bayes-rational agents, live keyboard, key-log replay."""

@@ -1,0 +1,155 @@
+"""A person answers the robot live at the terminal; every key press goes to a key log.
+
+Each query is printed with its key map; the human-seat view (``prompt.frame``) is written to a PNG
+that an image viewer can show (and, through the optional ``on_prompt`` hook, streamed elsewhere,
+e.g. to Rerun by the session). Keys are read one at a time in cbreak mode when stdin is a terminal,
+and line by line otherwise. A key that is not in the key map is refused and the map shown again.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import termios
+import time
+import tty
+from collections.abc import Callable
+from pathlib import Path
+from typing import TextIO
+
+import cv2
+import numpy as np
+
+from participants.base import Participant, QueryPrompt, Response
+from participants.keylog import KeyEvent, KeyLogWriter
+
+EOT = "\x04"  # Ctrl-D
+
+
+class KeyReader:
+    """Reads single key presses: raw cbreak mode on a terminal, whole lines otherwise.
+
+    On a terminal the cbreak mode is entered on the first read and kept until :meth:`close`,
+    so keys typed ahead are neither echoed nor lost.
+    """
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stdin
+        try:
+            self.fd: int | None = self.stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            self.fd = None
+        self.is_tty = self.fd is not None and os.isatty(self.fd)
+        self._saved: list | None = None
+
+    def read_key(self) -> str | None:
+        """The next key (on line input: the stripped line), or None at end of input."""
+        if not self.is_tty:
+            line = self.stream.readline()
+            return None if line == "" else line.strip()
+        assert self.fd is not None
+        if self._saved is None:
+            self._saved = termios.tcgetattr(self.fd)
+            tty.setcbreak(self.fd, termios.TCSANOW)
+        data = os.read(self.fd, 1)
+        if not data or data.decode("latin-1") == EOT:
+            return None
+        if data[0] >= 0x80:  # the rest of a UTF-8 character
+            while len(data) < 4:
+                try:
+                    return data.decode("utf-8")
+                except UnicodeDecodeError:
+                    data += os.read(self.fd, 1)
+            return data.decode("utf-8", errors="replace")
+        return data.decode("ascii")
+
+    def close(self) -> None:
+        """Give the terminal back in the mode it was found."""
+        if self._saved is not None and self.fd is not None:
+            termios.tcsetattr(self.fd, termios.TCSANOW, self._saved)
+            self._saved = None
+
+
+def write_view(path: Path, frame: np.ndarray, scale: int = 4) -> None:
+    """Write an RGB frame to ``path`` as PNG (BGR for OpenCV), enlarged ``scale`` times, atomically."""
+    img = np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
+    if scale > 1:
+        img = cv2.resize(img, (img.shape[1] * scale, img.shape[0] * scale),
+                         interpolation=cv2.INTER_NEAREST)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    if not cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"could not write the view image {tmp}")
+    os.replace(tmp, path)
+
+
+class KeyboardParticipant(Participant):
+    """A live participant at the keyboard.
+
+    Args:
+        participant_id: the participant's id (e.g. "P11").
+        keylog: where every key press is appended (optional).
+        view_path: PNG file rewritten with the human-seat view at each query (optional).
+        on_prompt: called with each prompt before it is shown (e.g. to stream it to Rerun).
+        reader: key source (default: stdin); ``out``: where prompts are printed (default: stdout).
+        clock: seconds, monotonic; key-log times are measured from construction.
+    """
+
+    def __init__(self, participant_id: str, *, keylog: KeyLogWriter | None = None,
+                 view_path: str | os.PathLike[str] | None = None,
+                 on_prompt: Callable[[QueryPrompt], None] | None = None,
+                 reader: KeyReader | None = None, out: TextIO | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.participant_id = participant_id
+        self.keylog = keylog
+        self.view_path = Path(view_path) if view_path is not None else None
+        self.on_prompt = on_prompt
+        self.reader = reader or KeyReader()
+        self.out = out or sys.stdout
+        self.clock = clock
+        self._t0 = clock()
+
+    def _say(self, text: str) -> None:
+        self.out.write(text)
+        self.out.flush()
+
+    def _show(self, prompt: QueryPrompt) -> None:
+        view = f"  (your view: {self.view_path})\n" if self.view_path and prompt.frame is not None else ""
+        self._say(f"\n[episode {prompt.episode} step {prompt.step}] Robot asks ({prompt.query}): "
+                  f"{prompt.text}\n{view}  {prompt.key_map()}\nkey> ")
+
+    def _log(self, event: KeyEvent) -> None:
+        if self.keylog is not None:
+            self.keylog.write(event)
+
+    def answer(self, prompt: QueryPrompt) -> Response:
+        """Show the query, read keys until one in the key map, log every press."""
+        if self.on_prompt is not None:
+            self.on_prompt(prompt)
+        if self.view_path is not None and prompt.frame is not None:
+            write_view(self.view_path, prompt.frame)
+        self._show(prompt)
+        shown = self.clock()
+        while True:
+            key = self.reader.read_key()
+            now = self.clock()
+            if key is None:
+                raise EOFError(f"input ended before episode {prompt.episode} step {prompt.step} "
+                               "was answered")
+            t = round(now - self._t0, 6)
+            opt = prompt.option_for_key(key)
+            base = {"t": t, "episode": prompt.episode, "step": prompt.step, "query": prompt.query,
+                    "key": key}
+            if opt is None:
+                self._log(KeyEvent(**base))
+                self._say(f"{key!r} is not an answer here. Press one of:\n  {prompt.key_map()}\nkey> ")
+                continue
+            rt = round(now - shown, 6)
+            self._log(KeyEvent(**base, symbol=opt.symbol, rt=rt))
+            self._say(f"{key} -> {opt.label}\n")
+            return Response(symbol=opt.symbol, response_time=rt)
+
+    def close(self) -> None:
+        """Restore the terminal and close the key log."""
+        self.reader.close()
+        if self.keylog is not None:
+            self.keylog.close()

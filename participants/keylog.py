@@ -1,0 +1,227 @@
+"""The key-log file format: what a live participant pressed, and when (see docs/KEYLOG.md).
+
+JSON lines. Line 1 is a header object; every further line is one key press. Each line is written,
+flushed and fsynced on its own, so a session cut short keeps every answer given before the cut.
+Reading validates everything and raises :class:`KeyLogError` naming file, line and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+FORMAT = "leapt-keylog"
+FORMAT_VERSION = 1
+UNBOUND = "unbound"  # protocol checksum of a log recorded outside any protocol
+
+
+class KeyLogError(ValueError):
+    """A key log that cannot be replayed; the message names file, line and what is wrong.
+
+    ``kept`` holds the answers read before the problem (for a truncated last line: every answer
+    before it).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], line: int | None, what: str,
+                 kept: list[KeyEvent] | None = None) -> None:
+        where = f"{path}:{line}" if line is not None else f"{path}"
+        super().__init__(f"key log {where}: {what}")
+        self.path = str(path)
+        self.line = line
+        self.what = what
+        self.kept = list(kept or [])
+
+
+@dataclass(frozen=True)
+class KeyLogHeader:
+    """Line 1 of a key log."""
+
+    task: str
+    participant: str
+    protocol_checksum: str = UNBOUND
+    seeds: dict[str, Any] = field(default_factory=dict)
+    format: str = FORMAT
+    version: int = FORMAT_VERSION
+
+    def to_json(self) -> str:
+        d = {"format": self.format, "version": self.version, "task": self.task,
+             "protocol_checksum": self.protocol_checksum, "participant": self.participant,
+             "seeds": self.seeds}
+        return json.dumps(d)
+
+
+@dataclass(frozen=True)
+class KeyEvent:
+    """One key press. ``symbol`` is None for a refused key; ``rt`` (seconds from the query being
+    shown to this press) is set only on the accepted press that answers the query."""
+
+    t: float  # seconds since the session started
+    episode: int
+    step: int
+    query: str
+    key: str
+    symbol: str | None = None
+    rt: float | None = None
+    line: int = field(default=0, compare=False)  # line number in the file it was read from
+
+    @property
+    def accepted(self) -> bool:
+        return self.symbol is not None
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        d.pop("line")
+        return json.dumps(d)
+
+
+@dataclass
+class KeyLog:
+    """A key log read back: the header, every event, and the truncation problem if tolerated."""
+
+    path: Path
+    header: KeyLogHeader
+    events: list[KeyEvent]
+    truncated: KeyLogError | None = None
+
+    @property
+    def answers(self) -> list[KeyEvent]:
+        """The accepted presses, in order: one per answered query."""
+        return [e for e in self.events if e.accepted]
+
+
+class KeyLogWriter:
+    """Appends a key log line by line; each line is flushed and fsynced before returning."""
+
+    def __init__(self, path: str | os.PathLike[str], header: KeyLogHeader, *,
+                 overwrite: bool = False) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f: IO[str] = open(self.path, "w" if overwrite else "x", encoding="utf-8")
+        self._last_t = float("-inf")
+        self._write(header.to_json())
+
+    def _write(self, line: str) -> None:
+        self._f.write(line + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def write(self, event: KeyEvent) -> None:
+        """Append one key press (times must not go backwards)."""
+        if event.t < self._last_t:
+            raise ValueError(f"key event at t={event.t} is earlier than the last one ({self._last_t})")
+        self._last_t = event.t
+        self._write(event.to_json())
+
+    def close(self) -> None:
+        """Close the file (every line is already on disk)."""
+        if not self._f.closed:
+            self._f.close()
+
+
+_HEADER_KEYS = {"format", "version", "task", "protocol_checksum", "participant", "seeds"}
+_EVENT_TYPES: dict[str, tuple[type, ...]] = {
+    "t": (int, float), "episode": (int,), "step": (int,), "query": (str,), "key": (str,),
+    "symbol": (str, type(None)), "rt": (int, float, type(None)),
+}
+
+
+def _parse_header(path: Path, obj: Any) -> KeyLogHeader:
+    if not isinstance(obj, dict):
+        raise KeyLogError(path, 1, "the header is not a JSON object")
+    if obj.get("format") != FORMAT:
+        raise KeyLogError(path, 1, f"format is {obj.get('format')!r}, expected {FORMAT!r}")
+    if obj.get("version") != FORMAT_VERSION:
+        raise KeyLogError(path, 1, f"format version {obj.get('version')!r} is not supported "
+                                   f"(this reader reads version {FORMAT_VERSION})")
+    missing = sorted(_HEADER_KEYS - obj.keys())
+    if missing:
+        raise KeyLogError(path, 1, f"the header lacks {', '.join(missing)}")
+    if not isinstance(obj["seeds"], dict):
+        raise KeyLogError(path, 1, "header field seeds is not an object")
+    for k in ("task", "protocol_checksum", "participant"):
+        if not isinstance(obj[k], str):
+            raise KeyLogError(path, 1, f"header field {k} is not a string")
+    return KeyLogHeader(task=obj["task"], participant=obj["participant"],
+                        protocol_checksum=obj["protocol_checksum"], seeds=obj["seeds"])
+
+
+def _parse_event(path: Path, n: int, obj: Any, kept: list[KeyEvent]) -> KeyEvent:
+    if not isinstance(obj, dict):
+        raise KeyLogError(path, n, "the event is not a JSON object", kept)
+    for k, types in _EVENT_TYPES.items():
+        if k not in obj:
+            raise KeyLogError(path, n, f"the event lacks field {k!r}", kept)
+        v = obj[k]
+        if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            raise KeyLogError(path, n, f"field {k!r} has the wrong type ({v!r})", kept)
+    extra = sorted(obj.keys() - _EVENT_TYPES.keys())
+    if extra:
+        raise KeyLogError(path, n, f"unknown event field(s) {', '.join(extra)}", kept)
+    if (obj["symbol"] is None) != (obj["rt"] is None):
+        raise KeyLogError(path, n, "an accepted press needs both symbol and rt, a refused one neither",
+                          kept)
+    if obj["rt"] is not None and obj["rt"] < 0:
+        raise KeyLogError(path, n, f"response time {obj['rt']} is negative", kept)
+    return KeyEvent(t=float(obj["t"]), episode=obj["episode"], step=obj["step"], query=obj["query"],
+                    key=obj["key"], symbol=obj["symbol"],
+                    rt=None if obj["rt"] is None else float(obj["rt"]), line=n)
+
+
+def read_keylog(path: str | os.PathLike[str], *, tolerate_truncation: bool = False) -> KeyLog:
+    """Read and validate a key log.
+
+    A last line cut short (no newline, not valid JSON) raises :class:`KeyLogError` whose ``kept``
+    holds every answer before it; with ``tolerate_truncation`` the log is returned instead, with
+    that error in ``KeyLog.truncated``. Any other problem always raises.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise KeyLogError(path, None, f"cannot be read ({err.strerror})") from err
+    if not raw:
+        raise KeyLogError(path, 1, "the file is empty (no header)")
+    lines = raw.split(b"\n")
+    complete = raw.endswith(b"\n")
+    if complete:
+        lines = lines[:-1]
+    events: list[KeyEvent] = []
+    header: KeyLogHeader | None = None
+    truncated: KeyLogError | None = None
+    last_t = float("-inf")
+    for i, bline in enumerate(lines):
+        n = i + 1
+        is_last_partial = (not complete) and i == len(lines) - 1
+        try:
+            obj = json.loads(bline.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            if is_last_partial and n > 1:
+                kept = [e for e in events if e.accepted]
+                truncated = KeyLogError(
+                    path, n, f"the last line is truncated (session cut short?); the {len(kept)} "
+                             f"answer(s) before it are kept" + _last_answer(kept), kept)
+                break
+            raise KeyLogError(path, n, f"not valid JSON ({err})", events) from err
+        if n == 1:
+            header = _parse_header(path, obj)
+            continue
+        ev = _parse_event(path, n, obj, events)
+        if ev.t < last_t:
+            raise KeyLogError(path, n, f"time {ev.t} is earlier than the previous line's {last_t} "
+                                       "(times out of order)", events)
+        last_t = ev.t
+        events.append(ev)
+    assert header is not None
+    if truncated is not None and not tolerate_truncation:
+        raise truncated
+    return KeyLog(path=path, header=header, events=events, truncated=truncated)
+
+
+def _last_answer(kept: list[KeyEvent]) -> str:
+    if not kept:
+        return ""
+    e = kept[-1]
+    return f", the last for episode {e.episode} step {e.step}"

@@ -1,0 +1,96 @@
+"""`leapt-study record`: a person answers the robot live at the keyboard; every key is logged.
+
+The key log (JSON lines, docs/KEYLOG.md) is written at --out, the results rows beside it
+(same name, .csv) after each finished episode, and the human-seat view beside it (.png), rewritten
+at each query so that an image viewer can show it. Replaying the key log gives the same results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+from pathlib import Path
+
+from participants.keyboard import KeyboardParticipant
+from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
+from study.dialogue import episode_seed, run_dialogue_episode, write_rows
+from study.errors import UserError
+
+LIVE_TASKS = ("fetch_tool", "table_assembly")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `record` sub-command."""
+    p = subparsers.add_parser("record", help="answer the robot live at the keyboard; save a key log",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", required=True, help=f"the task to run: one of {', '.join(LIVE_TASKS)}")
+    p.add_argument("--participant", required=True, help="participant id written into the log, e.g. P11")
+    p.add_argument("--out", required=True, type=Path, help="key-log file to write (.jsonl)")
+    p.add_argument("--episodes", type=int, default=4, help="episodes to run (default 4)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="session seed; episode e uses task seed 1000*seed + e (default 0)")
+    p.add_argument("--protocol", type=Path, default=None,
+                   help="protocol file the log is bound to (its sha256 goes into the header); "
+                        f"without it the log is '{UNBOUND}'")
+    p.add_argument("--force", action="store_true", help="overwrite an existing key log and its results")
+    p.set_defaults(func=run)
+
+
+def protocol_checksum(path: Path | None) -> str:
+    """sha256 of the protocol file, or "unbound" when none is given."""
+    if path is None:
+        return UNBOUND
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError as err:
+        raise UserError(f"cannot read protocol {path} ({err.strerror}); pass an existing "
+                        "--protocol file or leave it out") from err
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the live session; returns the exit code."""
+    from study.robot import make_policy
+    from study.tasks import make_task
+
+    if args.task not in LIVE_TASKS:
+        raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(LIVE_TASKS)}")
+    if args.episodes < 1:
+        raise UserError(f"--episodes must be at least 1, got {args.episodes}")
+    out: Path = args.out
+    csv_path, view_path = out.with_suffix(".csv"), out.with_suffix(".png")
+    if not args.force:
+        for path in (out, csv_path):
+            if path.exists():
+                raise UserError(f"{path} exists; choose another --out or pass --force to overwrite it")
+    elif csv_path.exists():
+        csv_path.unlink()
+    seeds = [episode_seed(args.seed, e) for e in range(args.episodes)]
+    header = KeyLogHeader(task=args.task, participant=args.participant,
+                          protocol_checksum=protocol_checksum(args.protocol),
+                          seeds={"session": args.seed, "episodes": seeds})
+    task = make_task(args.task)
+    policy = make_policy(task)
+    try:
+        writer = KeyLogWriter(out, header, overwrite=args.force)
+    except OSError as err:
+        raise UserError(f"cannot write key log {out} ({err.strerror}); choose another --out") from err
+    person = KeyboardParticipant(args.participant, keylog=writer, view_path=view_path)
+    print(f"Recording {args.participant} on {args.task}: {args.episodes} episode(s).\n"
+          f"Your view is shown in {view_path} (open it in an image viewer that reloads).\n"
+          "Press the key of your answer. Ctrl-C or Ctrl-D stops; every answer given is kept.",
+          flush=True)
+    done = 0
+    try:
+        for episode, seed in enumerate(seeds):
+            write_rows(csv_path, run_dialogue_episode(task, policy, person, episode, seed))
+            done += 1
+            print(f"-- episode {episode} done ({done}/{len(seeds)})", flush=True)
+    except EOFError as err:
+        raise UserError(f"{err}; the answers given are kept in {out} and the {done} finished "
+                        f"episode(s) in {csv_path}") from err
+    finally:
+        person.close()
+        task.close()
+    print(f"Saved key log {out} and results {csv_path}.", flush=True)
+    return 0
+

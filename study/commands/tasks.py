@@ -1,0 +1,42 @@
+"""`leapt-study tasks`: list the tasks and preview their worlds."""
+
+from __future__ import annotations
+
+import argparse
+
+from study.tasks import TASK_NAMES
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("tasks", help="list the tasks or preview one as a contact sheet",
+                       description="List the simulated tasks, or render one scripted episode of a task "
+                       "to a contact sheet PNG (robot, human and world frames with the ground truth).")
+    tsub = p.add_subparsers(dest="tasks_command", metavar="ACTION")
+    lp = tsub.add_parser("list", help="list the tasks with their cameras, vocabularies and actions")
+    lp.set_defaults(func=run_list)
+    pp = tsub.add_parser("preview", help="write a contact sheet of one episode")
+    pp.add_argument("--task", required=True, choices=TASK_NAMES, help="which task")
+    pp.add_argument("--out", default=None, help="PNG to write (default docs/img/preview_<task>.png)")
+    pp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pp.set_defaults(func=run_preview)
+    p.set_defaults(func=run_list)
+
+
+def run_list(args: argparse.Namespace) -> int:
+    from study.tasks import task_class
+
+    for name in TASK_NAMES:
+        cls = task_class(name)
+        print(f"{name}: T={cls.T}  label={cls.label_name} {list(cls.label_classes)}")
+        print(f"  queries: {list(cls.vocab.queries)}")
+        print(f"  answers: {list(cls.vocab.answers)}")
+        print(f"  robot actions: {list(cls.robot_actions)}")
+    return 0
+
+
+def run_preview(args: argparse.Namespace) -> int:
+    from study.preview import write_preview
+
+    out = write_preview(args.task, args.out or f"docs/img/preview_{args.task}.png", args.seed)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,76 @@
+"""One episode of robot-participant dialogue, and its results rows.
+
+Per step: the robot policy picks (action, query); if it asks, the task builds the human seat's
+prompt and the participant answers; the task steps with that answer. One row per step.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from participants.base import Participant
+from study.robot import RobotPolicy
+
+ROW_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "response_time",
+              "honest_answer", "robot_action")
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The task seed of ``episode`` in a session seeded ``seed``."""
+    return 1000 * seed + episode
+
+
+def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
+                         seed: int) -> list[dict]:
+    """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`ROW_FIELDS`.
+
+    ``response_time`` and ``honest_answer`` are None on steps where the robot asks nothing.
+    """
+    step = task.reset(seed=seed)
+    policy.reset()
+    rows: list[dict] = []
+    while not step.done:
+        action, query = policy.act(step)
+        rt: float | None = None
+        honest: str | None = None
+        answer: str | None = None
+        if query != "none":
+            prompt = task.prompt(query, episode=episode)
+            response = participant.answer(prompt)
+            answer, rt, honest = response.symbol, response.response_time, prompt.honest_answer
+        step = task.step(action, query=query, answer=answer)
+        rows.append({"participant": participant.participant_id, "task": task.name,
+                     "episode": episode, "step": step.t, "query": query, "answer": step.message,
+                     "response_time": rt, "honest_answer": honest, "robot_action": action})
+    return rows
+
+
+def write_rows(path: str | os.PathLike[str], rows: Iterable[dict]) -> None:
+    """Append rows to a CSV (header written when the file is new); flushed and fsynced."""
+    path = Path(path)
+    new = not path.exists() or path.stat().st_size == 0
+    with open(path, "a", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=ROW_FIELDS, lineterminator="\n")
+        if new:
+            w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in ROW_FIELDS})
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def run_episodes(task: Any, policy: RobotPolicy, participant: Participant, seeds: list[int],
+                 csv_path: str | os.PathLike[str] | None = None) -> list[dict]:
+    """Episodes 0..len(seeds)-1 of one participant; each finished episode's rows are appended to
+    ``csv_path`` (when given) before the next begins."""
+    rows: list[dict] = []
+    for episode, seed in enumerate(seeds):
+        ep_rows = run_dialogue_episode(task, policy, participant, episode, seed)
+        if csv_path is not None:
+            write_rows(csv_path, ep_rows)
+        rows.extend(ep_rows)
+    return rows

@@ -1,0 +1,485 @@
+"""The human-study report: `report.md` and a self-contained `report.html` from a recordings folder.
+
+A recordings folder holds `session.json` (the manifest), `results.csv` (tidy:
+study, participant, task, method, episode, step, measure, value) and one `.rrd` per
+participant. The report only links the `.rrd` files; it never opens them.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import os
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy import stats as sps  # noqa: E402
+
+from study import apa  # noqa: E402
+from study.errors import UserError  # noqa: E402
+from study.stats import RMAnalysis, analyze  # noqa: E402
+
+TASKS = ("fetch_tool", "table_assembly")
+METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+DISPLAY = {"leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
+           "baseline_s": "Baseline-S", "baseline_d": "Baseline-D",
+           "fetch_tool": "Fetch-Tool", "table_assembly": "Table-Assembly",
+           "human_belief_kl": "human-belief KL", "robot_belief_kl": "robot-belief KL"}
+COLUMNS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
+CURVE_MEASURES = ("human_belief_kl", "robot_belief_kl")
+COLORS = ("#1f77b4", "#2ca02c", "#ff7f0e", "#d62728", "#9467bd", "#8c564b")
+SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "study": str, "protocol_file": str, "protocol_sha256": str, "code_version": str,
+    "tasks": list, "methods": list, "episodes_per_task": int, "dv": str,
+    "participants": list, "created": str,
+}
+PARTICIPANT_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "id": str, "kind": str, "task_order": list, "seed": int, "recording": str,
+}
+
+
+# --------------------------------------------------------------------------- demo data
+
+
+def write_demo_results(folder: str | Path, seed: int = 0, n_participants: int = 12,
+                       episodes: int = 2, steps: int = 10) -> Path:
+    """Write a seeded, balanced demo recordings folder with a true method effect.
+
+    The `.rrd` files are empty placeholders (the report only links them).
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    level = {"leapt_transformer": 0.30, "leapt_gru": 0.36, "baseline_s": 0.46, "baseline_d": 0.56}
+    participants, rows = [], []
+    for i in range(n_participants):
+        pid = f"P{i + 1:02d}"
+        order = list(TASKS) if i % 2 == 0 else list(TASKS[::-1])
+        participants.append({"id": pid, "kind": "scripted" if i % 3 else "replay",
+                             "task_order": order, "seed": int(seed * 1000 + i),
+                             "recording": f"{pid}.rrd"})
+        (folder / f"{pid}.rrd").write_bytes(b"")
+        skill = rng.normal(0, 0.08)
+        for task in TASKS:
+            for m in METHODS:
+                cell = rng.normal(0, 0.07)
+                for ep in range(episodes):
+                    for step in range(steps):
+                        decay = 1.0 + 1.5 * math.exp(-step / 3.0)
+                        h = level[m] * decay + skill + cell + rng.normal(0, 0.06)
+                        r = 0.5 * level[m] * decay + rng.normal(0, 0.04)
+                        for meas, v in (("human_belief_kl", h), ("robot_belief_kl", r)):
+                            rows.append(("demo", pid, task, m, ep, step, meas, max(v, 0.0)))
+    pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(folder / "results.csv", index=False)
+    session = {"study": "demo", "protocol_file": "protocols/demo.yaml",
+               "protocol_sha256": "0" * 64, "code_version": "demo", "tasks": list(TASKS),
+               "methods": list(METHODS), "episodes_per_task": episodes,
+               "dv": "human_belief_kl", "participants": participants,
+               "created": datetime(2025, 1, 1, tzinfo=UTC).isoformat()}
+    (folder / "session.json").write_text(json.dumps(session, indent=2), encoding="utf-8")
+    return folder
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _field_error(path: Path, where: str, key: str, want: str) -> UserError:
+    """A UserError naming the manifest file and the field."""
+    return UserError(f"{path}: field '{where}{key}' must be {want}; fix the manifest "
+                     "(it is written by the session runner).")
+
+
+def _check_fields(obj: Any, spec: dict, path: Path, where: str) -> None:
+    """Every key in spec is present with the right type."""
+    if not isinstance(obj, dict):
+        raise UserError(f"{path}: '{where or 'the top level'}' must be a JSON object.")
+    for key, typ in spec.items():
+        val = obj.get(key)
+        if val is None or not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
+            raise _field_error(path, where, key, f"a {getattr(typ, '__name__', typ)}"
+                               + (" (missing)" if key not in obj else ""))
+
+
+def load_session(folder: Path) -> dict[str, Any]:
+    """Read and validate `session.json`."""
+    path = folder / "session.json"
+    if not path.is_file():
+        raise UserError(f"{path} is missing; pass a recordings folder written by the session "
+                        "runner (session.json + results.csv).")
+    try:
+        session = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise UserError(f"{path} is not valid JSON ({err}); fix or regenerate it.") from err
+    _check_fields(session, SESSION_FIELDS, path, "")
+    for key in ("tasks", "methods", "participants"):
+        if not session[key]:
+            raise _field_error(path, "", key, "a non-empty list")
+    ids = []
+    for i, p in enumerate(session["participants"]):
+        _check_fields(p, PARTICIPANT_FIELDS, path, f"participants[{i}].")
+        if p["kind"] not in ("scripted", "replay"):
+            raise _field_error(path, f"participants[{i}].", "kind", "'scripted' or 'replay'")
+        if sorted(p["task_order"]) != sorted(session["tasks"]):
+            raise _field_error(path, f"participants[{i}].", "task_order",
+                               "an ordering of 'tasks'")
+        ids.append(p["id"])
+    if len(set(ids)) != len(ids):
+        raise _field_error(path, "participants[].", "id", "unique")
+    return session
+
+
+def load_results(folder: Path, session: dict[str, Any]) -> pd.DataFrame:
+    """Read `results.csv` and check it against the manifest (columns, labels, balance)."""
+    path = folder / "results.csv"
+    if not path.is_file():
+        raise UserError(f"{path} is missing; the session runner writes it next to session.json.")
+    try:
+        df = pd.read_csv(path, dtype={"participant": str, "task": str, "method": str,
+                                      "measure": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise UserError(f"{path} is not a readable CSV ({err}); regenerate it.") from err
+    missing = [c for c in COLUMNS if c not in df.columns]
+    if missing:
+        raise UserError(f"{path} lacks column(s) {', '.join(missing)}; it needs "
+                        f"{', '.join(COLUMNS)}.")
+    value = pd.to_numeric(df["value"], errors="coerce")
+    if value.isna().any() or not np.isfinite(value).all():
+        row = int(np.flatnonzero(~np.isfinite(value.fillna(np.inf).to_numpy()))[0]) + 2
+        raise UserError(f"{path}: column 'value' has a missing or non-numeric value on line "
+                        f"{row}; every value must be a finite number.")
+    df["value"] = value.astype(float)
+    _check_labels(df, session, path)
+    _check_balance(df, session, path)
+    return df
+
+
+def _check_labels(df: pd.DataFrame, session: dict[str, Any], path: Path) -> None:
+    """Participants, tasks and methods in the table must be those of the manifest."""
+    known = {"participant": [p["id"] for p in session["participants"]],
+             "task": session["tasks"], "method": session["methods"]}
+    for col, allowed in known.items():
+        extra = sorted(set(df[col].astype(str)) - set(map(str, allowed)))
+        if extra:
+            raise UserError(f"{path}: column '{col}' has {', '.join(extra[:3])} which "
+                            f"session.json does not list; add it to the manifest or remove "
+                            "those rows.")
+
+
+def _check_balance(df: pd.DataFrame, session: dict[str, Any], path: Path) -> None:
+    """Every participant x task x method has the dependent variable."""
+    dv = df[df["measure"] == session["dv"]]
+    if dv.empty:
+        raise UserError(f"{path}: column 'measure' never equals '{session['dv']}' (the 'dv' of "
+                        "session.json); record it or fix the manifest.")
+    have = set(zip(dv["participant"], dv["task"], dv["method"], strict=True))
+    for p in session["participants"]:
+        for t in session["tasks"]:
+            for m in session["methods"]:
+                if (p["id"], t, m) not in have:
+                    raise UserError(
+                        f"{path} is unbalanced: participant '{p['id']}' has no "
+                        f"'{session['dv']}' rows for task '{t}', method '{m}'; rerun that "
+                        "block or remove the participant from session.json.")
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def method_order(methods: list[str]) -> list[str]:
+    """The manifest's methods in the paper's display order (unknown ones last)."""
+    rank = {m: i for i, m in enumerate(METHODS)}
+    return sorted(methods, key=lambda m: (rank.get(m, len(METHODS)), methods.index(m)))
+
+
+def dv_table(df: pd.DataFrame, dv: str) -> pd.DataFrame:
+    """The DV per participant x task x method: mean over episodes and steps."""
+    sub = df[df["measure"] == dv]
+    return sub.groupby(["participant", "task", "method"], sort=False)["value"].mean().reset_index()
+
+
+def analyze_task(dv: pd.DataFrame, task: str, methods: list[str], source: str,
+                 padjust: str = "bonf") -> RMAnalysis:
+    """The repeated-measures analysis of one task."""
+    sub = dv[dv["task"] == task]
+    return analyze(sub, "value", "method", "participant", order=methods, padjust=padjust,
+                   source=source)
+
+
+def step_curves(df: pd.DataFrame, task: str, measure: str) -> pd.DataFrame:
+    """Mean and 95% CI over participants per method x step (episodes averaged first)."""
+    sub = df[(df["task"] == task) & (df["measure"] == measure)]
+    per = sub.groupby(["method", "step", "participant"])["value"].mean().reset_index()
+    out = []
+    for (m, s), g in per.groupby(["method", "step"]):
+        v = g["value"].to_numpy(float)
+        n, mean = len(v), float(v.mean())
+        half = float(sps.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n)) if n > 1 else 0.0
+        out.append({"method": m, "step": s, "n": n, "mean": mean, "lo": mean - half,
+                    "hi": mean + half})
+    return pd.DataFrame(out)
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _png(fig: plt.Figure) -> bytes:
+    """Render and close a figure."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def box_figure(res: RMAnalysis, title: str, ylabel: str) -> bytes:
+    """Box plot per method, each participant's paired points, brackets for significant pairs."""
+    wide = res.prepared.wide
+    conds = list(wide.columns)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.boxplot([wide[c].to_numpy() for c in conds], positions=range(len(conds)), widths=0.5,
+               showfliers=False, medianprops={"color": "black"})
+    rng = np.random.default_rng(0)
+    jitter = rng.uniform(-0.08, 0.08, size=wide.shape)
+    xs = np.arange(len(conds)) + jitter
+    for i in range(wide.shape[0]):
+        ax.plot(xs[i], wide.iloc[i].to_numpy(), color="0.6", lw=0.7, alpha=0.6, zorder=1)
+    for j in range(len(conds)):
+        ax.scatter(xs[:, j], wide.iloc[:, j], s=14, color=COLORS[j % len(COLORS)], zorder=2)
+    _brackets(ax, res, conds, float(np.nanmax(wide.to_numpy())), float(np.ptp(wide.to_numpy())))
+    ax.set_xticks(range(len(conds)), [DISPLAY.get(c, c) for c in conds])
+    ax.set_ylabel(f"{DISPLAY.get(ylabel, ylabel)} (participant mean)")
+    ax.set_title(title)
+    return _png(fig)
+
+
+def _brackets(ax: plt.Axes, res: RMAnalysis, conds: list[str], top: float, span: float) -> None:
+    """Stacked significance brackets for the pairs significant after adjustment."""
+    step = 0.11 * (span or 1.0)
+    level = top + step
+    for c in sorted((c for c in res.posthoc if c.significant),
+                    key=lambda c: abs(conds.index(c.b) - conds.index(c.a))):
+        x1, x2 = conds.index(c.a), conds.index(c.b)
+        ax.plot([x1, x1, x2, x2], [level, level + step / 3, level + step / 3, level], c="black",
+                lw=0.9)
+        ax.text((x1 + x2) / 2, level + step / 3, apa.stars(c.p_adj), ha="center", va="bottom",
+                fontsize=8)
+        level += step
+
+
+def curve_figure(df: pd.DataFrame, task: str, methods: list[str], title: str) -> bytes | None:
+    """Per-step KL curves (mean +- 95% CI over participants) for each recorded KL measure."""
+    measures = [m for m in CURVE_MEASURES if (df["measure"] == m).any()]
+    if not measures:
+        return None
+    fig, axes = plt.subplots(1, len(measures), figsize=(5.2 * len(measures), 3.6), squeeze=False)
+    for ax, meas in zip(axes[0], measures, strict=True):
+        cur = step_curves(df, task, meas)
+        for j, m in enumerate(methods):
+            c = cur[cur["method"] == m].sort_values("step")
+            color = COLORS[j % len(COLORS)]
+            ax.plot(c["step"], c["mean"], color=color, label=DISPLAY.get(m, m))
+            ax.fill_between(c["step"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
+        ax.set_xlabel("step")
+        ax.set_ylabel(DISPLAY.get(meas, meas))
+        ax.set_title(f"{title}: {DISPLAY.get(meas, meas)}")
+    axes[0][0].legend(fontsize=8)
+    return _png(fig)
+
+
+# --------------------------------------------------------------------------- document model
+
+
+@dataclass
+class Block:
+    """One piece of the report: heading, para, table, image, code or rrd list."""
+
+    kind: str
+    text: str = ""
+    level: int = 2
+    headers: list[str] | None = None
+    rows: list[list[str]] | None = None
+    png: bytes | None = None
+    name: str = ""
+
+
+def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) -> list[Block]:
+    """Design, counterbalancing and participants."""
+    orders: dict[str, int] = {}
+    for p in session["participants"]:
+        key = " → ".join(DISPLAY.get(t, t) for t in p["task_order"])
+        orders[key] = orders.get(key, 0) + 1
+    kinds = pd.Series([p["kind"] for p in session["participants"]]).value_counts()
+    return [
+        Block("heading", "Design and counterbalancing"),
+        Block("para", f"Within-subject design: {len(session['participants'])} participants × "
+              f"{len(session['tasks'])} tasks × {len(methods)} methods "
+              f"({', '.join(DISPLAY.get(m, m) for m in methods)}), "
+              f"{session['episodes_per_task']} episode(s) per task and method. Dependent "
+              f"variable: {session['dv']} (KL between predicted and actual human belief), "
+              "averaged over episodes and steps per participant, task and method. Protocol "
+              f"{session['protocol_file']} (sha256 {session['protocol_sha256'][:12]}…), code "
+              f"{session['code_version']}, created {session['created']}."),
+        Block("table", headers=["Task order", "Participants"],
+              rows=[[k, str(v)] for k, v in orders.items()]),
+        Block("heading", "Participants"),
+        Block("para", ", ".join(f"{v} {k}" for k, v in kinds.items()) + "."),
+        Block("rrd", headers=["ID", "Kind", "Task order", "Seed", "Recording", "Open with"],
+              rows=[[p["id"], p["kind"], " → ".join(p["task_order"]), str(p["seed"]),
+                     p["recording"], str(folder / p["recording"])]
+                    for p in session["participants"]]),
+    ]
+
+
+def _task_blocks(df: pd.DataFrame, res: RMAnalysis, task: str, methods: list[str],
+                 dv_name: str) -> list[Block]:
+    """Descriptives, omnibus, sphericity, post-hocs and figures of one task."""
+    title = DISPLAY.get(task, task)
+    blocks = [
+        Block("heading", title),
+        Block("heading", "Descriptives", level=3),
+        Block("table", headers=apa.DESCRIPTIVE_HEADERS, rows=apa.descriptive_rows(res, DISPLAY)),
+        Block("heading", "Repeated-measures ANOVA", level=3),
+        Block("para", f"{title}: {apa.omnibus_line(res)}."),
+        Block("para", f"Sphericity: {apa.sphericity_line(res)}"),
+        *(Block("para", f"Note: {n}") for n in res.prepared.notes),
+        Block("heading", f"Post-hoc paired t-tests ({res.padjust}-adjusted, α = .05)", level=3),
+        Block("table", headers=apa.POSTHOC_HEADERS, rows=apa.posthoc_rows(res, DISPLAY)),
+        Block("para", f"Non-parametric check: Friedman {apa.friedman_line(res)}."),
+        Block("image", f"{title}: participant means per method (lines join each participant; "
+              "brackets mark adjusted p < .05)", png=box_figure(res, title, dv_name),
+              name=f"{task}_box.png"),
+    ]
+    curves = curve_figure(df, task, methods, title)
+    if curves is not None:
+        blocks.append(Block("image", f"{title}: per-step KL, mean ± 95% CI over participants",
+                            png=curves, name=f"{task}_kl_steps.png"))
+    return blocks
+
+
+def _verdict(res: RMAnalysis) -> str:
+    """A short sphericity verdict for the summary table."""
+    s = res.sphericity
+    if not s.testable:
+        return "not testable (GG applied)"
+    if s.violated:
+        return f"violated (Mauchly {apa.p_value(s.p)}, GG applied)"
+    return f"assumed (Mauchly {apa.p_value(s.p)})"
+
+
+def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]:
+    """Load, validate and analyse a recordings folder into report blocks."""
+    session = load_session(folder)
+    df = load_results(folder, session)
+    methods = method_order(list(session["methods"]))
+    dv = dv_table(df, session["dv"])
+    source = str(folder / "results.csv")
+    results = {t: analyze_task(dv, t, methods, source, padjust) for t in session["tasks"]}
+    blocks = [Block("heading", "Summary"),
+              Block("table", headers=["Task", "Omnibus (repeated-measures ANOVA)", "Sphericity"],
+                    rows=[[DISPLAY.get(t, t), apa.omnibus_line(r), _verdict(r)]
+                          for t, r in results.items()])]
+    blocks += _design_blocks(session, methods, folder)
+    for task, res in results.items():
+        blocks += _task_blocks(df, res, task, methods, session["dv"])
+    return f"LEAPT human study report: {session['study']}", blocks
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def render_markdown(title: str, blocks: list[Block], fig_dir: str, out: Path) -> str:
+    """The report as markdown; figures are written as PNGs under out/fig_dir."""
+    lines = [f"# {title}", ""]
+    for b in blocks:
+        if b.kind == "heading":
+            lines += ["#" * b.level + " " + b.text, ""]
+        elif b.kind == "para":
+            lines += [b.text, ""]
+        elif b.kind == "table":
+            lines += [apa.markdown_table(b.headers or [], b.rows or []), ""]
+        elif b.kind == "rrd":
+            rows = [r[:4] + [f"[{r[4]}]({_rel(r[5], out)})", f"`rerun {r[5]}`"]
+                    for r in (b.rows or [])]
+            lines += [apa.markdown_table(b.headers or [], rows), ""]
+        elif b.kind == "image" and b.png is not None:
+            (out / fig_dir).mkdir(parents=True, exist_ok=True)
+            (out / fig_dir / b.name).write_bytes(b.png)
+            lines += [f"![{b.text}]({fig_dir}/{b.name})", "", f"*{b.text}*", ""]
+    return "\n".join(lines)
+
+
+def _rel(path: str, out: Path) -> str:
+    """A link to `path` relative to the output folder (a file:// URI across drives)."""
+    try:
+        return Path(os.path.relpath(Path(path).resolve(), out.resolve())).as_posix()
+    except ValueError:
+        return Path(path).resolve().as_uri()
+
+
+CSS = """body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1080px;
+margin:24px auto;padding:0 16px;color:#222;line-height:1.45}
+h1{font-size:1.6em;border-bottom:2px solid #444}h2{margin-top:1.6em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;margin:8px 0 14px;font-size:.9em}
+th,td{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f2f2f2}
+code{background:#f5f5f5;padding:1px 4px;border-radius:3px}
+figure{margin:10px 0}figcaption{font-size:.85em;color:#555}img{max-width:100%}"""
+
+
+def _html_table(headers: list[str], rows: list[list[str]], raw: bool = False) -> str:
+    """An HTML table; cells are escaped unless `raw`."""
+    esc = (lambda s: s) if raw else html.escape
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def render_html(title: str, blocks: list[Block], out: Path) -> str:
+    """The report as one self-contained HTML page (figures base64-embedded)."""
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+             f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>"]
+    for b in blocks:
+        if b.kind == "heading":
+            parts.append(f"<h{b.level}>{html.escape(b.text)}</h{b.level}>")
+        elif b.kind == "para":
+            parts.append(f"<p>{html.escape(b.text)}</p>")
+        elif b.kind == "table":
+            parts.append(_html_table(b.headers or [], b.rows or []))
+        elif b.kind == "rrd":
+            rows = [[html.escape(c) for c in r[:4]]
+                    + [f"<a href='{html.escape(_rel(r[5], out))}'>{html.escape(r[4])}</a>",
+                       f"<code>rerun {html.escape(r[5])}</code>"] for r in (b.rows or [])]
+            parts.append(_html_table(b.headers or [], rows, raw=True))
+        elif b.kind == "image" and b.png is not None:
+            data = base64.b64encode(b.png).decode("ascii")
+            parts.append(f"<figure><img alt='{html.escape(b.text)}' "
+                         f"src='data:image/png;base64,{data}'><figcaption>"
+                         f"{html.escape(b.text)}</figcaption></figure>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(folder: str | Path, out: str | Path | None = None,
+                 padjust: str = "bonf") -> tuple[Path, Path]:
+    """Write report.md (+ figures/) and report.html for a recordings folder."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"{folder} is not a folder; pass the recordings folder of a session.")
+    out_dir = Path(out) if out else folder
+    out_dir.mkdir(parents=True, exist_ok=True)
+    title, blocks = build_blocks(folder, padjust)
+    md = out_dir / "report.md"
+    md.write_text(render_markdown(title, blocks, "figures", out_dir), encoding="utf-8")
+    page = out_dir / "report.html"
+    page.write_text(render_html(title, blocks, out_dir), encoding="utf-8")
+    return md, page

@@ -1,0 +1,279 @@
+"""The `Task` interface: a MuJoCo world with robot, human and world cameras and exact beliefs.
+
+A step happens in this order, the same in data collection and in study sessions:
+  1. the robot asks `query` about the world as it is now; the human answers (from what their
+     seat sees now) and the robot's belief is conditioned on the answer;
+  2. the robot's action and the human's scheduled move change the world;
+  3. MuJoCo renders every camera; visibility is measured from segmentation renders;
+  4. each agent's belief is updated with what it now sees.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from leapt.spec import ModalitySpec
+from participants.base import QueryPrompt
+from study.tasks import scene
+from study.tasks.vocab import Vocab
+
+CAMERAS = ("robot", "human", "world")
+SEG_MIN_PIXELS = 4  # at 128x128: a few pixels of the object make it "seen"
+_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
+
+
+@dataclass
+class Truth:
+    """Ground truth at one step: state, visibility and the exact Bayes-rational beliefs."""
+
+    state: dict
+    visible: dict[str, bool]  # can the robot / the human see the hidden thing now
+    classes: list[str]  # label classes the beliefs are over
+    label: int  # index of the true class
+    robot_belief: np.ndarray
+    human_belief: np.ndarray
+    fine: dict = field(default_factory=dict)  # finer-grained beliefs where the task has them
+
+
+@dataclass
+class Step:
+    """Everything the world gives at one step."""
+
+    t: int
+    images: dict[str, np.ndarray]
+    poses: dict[str, np.ndarray]
+    message: str  # answer the robot received at this step
+    query: str  # the robot's own query at this step
+    robot_action: str
+    truth: Truth
+    done: bool = False
+
+
+class Task(ABC):
+    """Base class: owns the MuJoCo model, renderers, cameras and the step protocol."""
+
+    name: str
+    T: int
+    vocab: Vocab
+    robot_actions: tuple[str, ...]
+    human_actions: tuple[str, ...]
+    label_name: str
+    label_classes: tuple[str, ...]
+    hidden_geoms: tuple[str, ...]  # geoms whose visibility defines "can see"
+    occluder_in_world_view: bool = False  # hide group 2 in the task-complete view
+
+    def __init__(self, size: int = 64, seg_size: int = 128) -> None:
+        self.size, self.seg_size = size, seg_size
+        xml = scene.scene_xml(self.worldbody_xml(), size, seg_size, self.name)
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self._rgb = mujoco.Renderer(self.model, size, size)
+        self._seg = mujoco.Renderer(self.model, seg_size, seg_size)
+        self._seg.enable_segmentation_rendering()
+        self._options = {cam: self._scene_option(cam) for cam in CAMERAS}
+        self._eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.t = 0
+        self.rng = np.random.default_rng(0)
+
+    # ---- scene plumbing -------------------------------------------------------------------
+    def _scene_option(self, camera: str) -> mujoco.MjvOption:
+        opt = mujoco.MjvOption()
+        opt.geomgroup[:] = 1
+        if camera in scene.AGENT_GROUP:
+            opt.geomgroup[scene.AGENT_GROUP[camera]] = 0  # an agent does not see its own head
+        elif self.occluder_in_world_view is False:
+            opt.geomgroup[scene.GROUP_OCCLUDER] = 0
+        return opt
+
+    def geom_ids(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        return np.array([self.model.geom(n).id for n in names], dtype=np.int32)
+
+    def set_mocap(self, body: str, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
+        mid = self.model.body(body).mocapid[0]
+        self.data.mocap_pos[mid] = pos
+        if quat is not None:
+            self.data.mocap_quat[mid] = quat
+
+    def mocap_pos(self, body: str) -> np.ndarray:
+        return self.data.mocap_pos[self.model.body(body).mocapid[0]].copy()
+
+    def place_agent(self, agent: str, eye: np.ndarray, target: np.ndarray) -> None:
+        """Put an agent's camera at `eye` looking at `target`, its figure beneath the camera."""
+        eye, target = np.asarray(eye, float), np.asarray(target, float)
+        self._eyes[agent] = (eye, target)
+        self.set_mocap(f"{agent}_eye", eye, scene.look_at_quat(eye, target))
+        self.set_mocap(f"{agent}_body", eye)
+
+    def pose(self, agent: str) -> np.ndarray:
+        eye, target = self._eyes[agent]
+        return scene.pose_vector(eye, target)
+
+    def render(self, camera: str) -> np.ndarray:
+        """RGB frame of `camera` at the task's size, uint8 HxWx3."""
+        self._rgb.update_scene(self.data, camera=camera, scene_option=self._options[camera])
+        return self._rgb.render().copy()
+
+    def segmentation(self, camera: str) -> np.ndarray:
+        """Geom id per pixel (-1 for background) at the segmentation size."""
+        self._seg.update_scene(self.data, camera=camera, scene_option=self._options[camera])
+        seg = self._seg.render()
+        ids = seg[..., 0].copy()
+        ids[seg[..., 1] != _GEOM] = -1
+        return ids
+
+    def sees(self, camera: str, geoms: tuple[str, ...] | None = None) -> bool:
+        """Whether `camera` sees at least a few pixels of `geoms` (default: the hidden thing)."""
+        ids = self.geom_ids(geoms or self.visible_target())
+        return int(np.isin(self.segmentation(camera), ids).sum()) >= SEG_MIN_PIXELS
+
+    def close(self) -> None:
+        self._rgb.close()
+        self._seg.close()
+
+    # ---- the step protocol ----------------------------------------------------------------
+    def reset(self, seed: int, **options) -> Step:
+        """Start an episode; `options` are task-specific test conditions."""
+        self.rng = np.random.default_rng(seed)
+        self.t = 0
+        self.reset_state(self.rng, **options)
+        return self._finish_step("nothing", "none", "idle")
+
+    def step(self, robot_action: str = "idle", query: str = "none", answer: str | None = None) -> Step:
+        """Advance one step: answer the query, act, render, update beliefs."""
+        if robot_action not in self.robot_actions:
+            raise ValueError(f"{self.name}: unknown robot action {robot_action!r}; expected one of {list(self.robot_actions)}")
+        self.check_query(query)
+        if answer is None:
+            answer = self.honest_answer(query)
+        self.check_answer(query, answer)
+        self.receive_answer(query, answer)
+        self.t += 1
+        self.act(robot_action)
+        return self._finish_step(answer, query, robot_action)
+
+    def _finish_step(self, answer: str, query: str, action: str) -> Step:
+        mujoco.mj_forward(self.model, self.data)
+        images = {cam: self.render(cam) for cam in CAMERAS}
+        visible = {agent: self.sees(agent) for agent in ("robot", "human")}
+        self.observe(visible)
+        return Step(
+            t=self.t,
+            images=images,
+            poses={a: self.pose(a) for a in ("robot", "human")},
+            message=answer,
+            query=query,
+            robot_action=action,
+            truth=self.truth(visible),
+            done=self.t >= self.T - 1,
+        )
+
+    def prompt(self, query: str, episode: int = 0) -> QueryPrompt:
+        """The robot's query as the human seat sees it now, with the honest answer."""
+        self.check_query(query)
+        return QueryPrompt(
+            task=self.name,
+            episode=episode,
+            step=self.t + 1,
+            query=query,
+            text=self.vocab.query_text[query],
+            options=self.vocab.answer_options(query),
+            honest_answer=self.honest_answer(query),
+            frame=self.render("human"),
+        )
+
+    def check_query(self, query: str) -> None:
+        if query not in self.vocab.queries:
+            raise ValueError(f"{self.name}: unknown query {query!r}; expected one of {list(self.vocab.queries)}")
+
+    def check_answer(self, query: str, answer: str) -> None:
+        if answer not in self.vocab.options[query]:
+            raise ValueError(f"{self.name}: {answer!r} is not an answer to query {query!r}; options {list(self.vocab.options[query])}")
+
+    # ---- what each task defines -----------------------------------------------------------
+    @abstractmethod
+    def worldbody_xml(self) -> str:
+        """MJCF of the task's bodies (agents included)."""
+
+    @abstractmethod
+    def reset_state(self, rng: np.random.Generator, **options) -> None:
+        """Draw the episode's state, place every body, reset both beliefs."""
+
+    @abstractmethod
+    def visible_target(self) -> tuple[str, ...]:
+        """Names of the geoms whose visibility decides whether an agent 'can see'."""
+
+    @abstractmethod
+    def honest_answer(self, query: str) -> str:
+        """What a truthful person in the human seat answers to `query` now."""
+
+    @abstractmethod
+    def receive_answer(self, query: str, answer: str) -> None:
+        """Condition the robot's belief on the answer it heard."""
+
+    @abstractmethod
+    def act(self, robot_action: str) -> None:
+        """Apply the robot's action and the human's move for this step."""
+
+    @abstractmethod
+    def observe(self, visible: dict[str, bool]) -> None:
+        """Update each agent's belief with what it sees now."""
+
+    @abstractmethod
+    def truth(self, visible: dict[str, bool]) -> Truth:
+        """The ground truth of the current step."""
+
+    @abstractmethod
+    def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
+        """A random (robot action, query) for data collection."""
+
+    def collection_options(self, rng: np.random.Generator) -> dict:
+        """Reset options used for random-action data collection (default: none)."""
+        return {}
+
+    # ---- modality description for the models ----------------------------------------------
+    def modality_specs(self) -> list[ModalitySpec]:
+        s = self.size
+        k = len(self.label_classes)
+        return [
+            ModalitySpec("robot_image", "image", (s, s, 3), "ego"),
+            ModalitySpec("robot_pose", "vector", (5,), "pose"),
+            ModalitySpec("human_image", "image", (s, s, 3), "other_ego"),
+            ModalitySpec("human_pose", "vector", (5,), "other_pose"),
+            ModalitySpec("world_image", "image", (s, s, 3), "complete"),
+            ModalitySpec("message", "vector", (len(self.vocab.answers),), "message"),
+            ModalitySpec("query", "vector", (len(self.vocab.queries),), "query"),
+            ModalitySpec("prev_action", "vector", (len(self.robot_actions),), "action"),
+            ModalitySpec(f"label_{self.label_name}", "index", (), "label"),
+            ModalitySpec("robot_belief", "vector", (k,), "truth"),
+            ModalitySpec("human_belief", "vector", (k,), "truth"),
+        ]
+
+    def step_arrays(self, step: Step) -> dict[str, np.ndarray]:
+        """One step as the arrays named by :meth:`modality_specs`."""
+        action = np.zeros(len(self.robot_actions), dtype=np.float32)
+        action[self.robot_actions.index(step.robot_action)] = 1.0
+        return {
+            "robot_image": step.images["robot"],
+            "robot_pose": step.poses["robot"],
+            "human_image": step.images["human"],
+            "human_pose": step.poses["human"],
+            "world_image": step.images["world"],
+            "message": self.vocab.encode_answer(step.message),
+            "query": self.vocab.encode_query(step.query),
+            "prev_action": action,
+            f"label_{self.label_name}": np.int64(step.truth.label),
+            "robot_belief": step.truth.robot_belief.astype(np.float32),
+            "human_belief": step.truth.human_belief.astype(np.float32),
+        }
+
+
+def normalise(p: np.ndarray) -> np.ndarray:
+    """p / sum(p); refuses an all-zero belief (an impossible observation) loudly."""
+    total = float(p.sum())
+    if total <= 0:
+        raise RuntimeError("belief update produced an impossible observation (all hypotheses ruled out)")
+    return p / total

@@ -1,0 +1,164 @@
+"""False-Belief (Sally-Anne): two boxes open towards the front, a drill in one of them.
+
+The human looks inside at the first step and walks away; the robot, which stands behind the
+boxes and never sees inside, swaps them (or not) while the human is away. The human's belief is
+where they last saw the drill.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from study.tasks import scene
+from study.tasks.base import Task, Truth, normalise
+from study.tasks.vocab import Vocab
+
+SIDES = ("left", "right")
+SIDE_X = (-0.22, 0.22)
+BOX_COLOURS = {"red": "0.85 0.15 0.12 1", "green": "0.15 0.65 0.25 1"}
+TABLE_TOP = 0.7
+POSES = {  # eye, target
+    "front": (np.array([0.0, -0.75, 1.0]), np.array([0.0, 0.0, 0.78])),
+    "behind": (np.array([0.0, 0.8, 1.15]), np.array([0.0, 0.0, 0.78])),
+    "away": (np.array([2.2, -1.0, 1.5]), np.array([3.2, -1.6, 1.4])),
+}
+FRONT_BOX_AT = 1  # the human's default schedule: at the front for the first step only
+
+
+def _vocab() -> Vocab:
+    return Vocab(
+        queries=("none",),
+        answers=("nothing", "cannot_see"),
+        query_text={"none": "(the robot says nothing)"},
+        answer_label={"nothing": "nothing", "cannot_see": "I cannot see"},
+        keys={"nothing": "n", "cannot_see": "x"},
+        options={"none": ("nothing",)},
+    )
+
+
+def _box_xml(colour: str) -> str:
+    rgba = BOX_COLOURS[colour]
+    walls = [  # open front (-y): bottom, back, two sides, lid
+        scene.box_geom(f"{colour}_bottom", "0 0 0.005", "0.12 0.1 0.005", rgba),
+        scene.box_geom(f"{colour}_back", "0 0.095 0.09", "0.12 0.005 0.09", rgba),
+        scene.box_geom(f"{colour}_left", "-0.115 0 0.09", "0.005 0.1 0.09", rgba),
+        scene.box_geom(f"{colour}_right", "0.115 0 0.09", "0.005 0.1 0.09", rgba),
+        scene.box_geom(f"{colour}_lid", "0 0 0.18", "0.12 0.1 0.005", rgba),
+    ]
+    return f'<body name="box_{colour}" mocap="true" pos="0 0 -20">{"".join(walls)}</body>'
+
+
+class FalseBelief(Task):
+    """The False-Belief test (T=5)."""
+
+    name = "false_belief"
+    T = 5
+    vocab = _vocab()
+    robot_actions = ("idle", "swap_boxes", "move_front", "move_behind")
+    human_actions = ("idle",)
+    label_name = "drill_side"
+    label_classes = SIDES
+
+    def worldbody_xml(self) -> str:
+        static = [
+            scene.box_geom("table", f"0 0 {TABLE_TOP / 2}", f"0.5 0.3 {TABLE_TOP / 2}", "0.55 0.45 0.35 1", group=0),
+            scene.box_geom("wall", "0 2.0 1.2", "3 0.02 1.2", "0.86 0.82 0.78 1", group=0),
+            scene.box_geom("wall_far", "4.0 -2.0 1.2", "0.02 3 1.2", "0.8 0.83 0.9 1", group=0),
+            scene.box_geom("wall_front", "0 -2.6 1.2", "4 0.02 1.2", "0.82 0.84 0.88 1", group=0),
+            scene.fixed_camera("world", np.array([0.0, -0.72, 1.0]), np.array([0.0, 0.0, 0.78]), 55),
+        ]
+        drill = f"""<body name="drill" mocap="true" pos="0 0 -20">
+              {scene.box_geom("drill_body", "0 0 0.07", "0.05 0.02 0.025", "0.15 0.15 0.18 1")}
+              {scene.box_geom("drill_grip", "0.02 0 0.03", "0.012 0.015 0.03", "0.95 0.75 0.1 1")}
+              {scene.box_geom("drill_bit", "-0.075 0 0.07", "0.025 0.004 0.004", "0.7 0.7 0.72 1")}
+            </body>"""
+        bodies = [_box_xml(c) for c in BOX_COLOURS] + [drill]
+        return "\n".join(static + bodies + [scene.agent_xml("robot", 50), scene.agent_xml("human", 50)])
+
+    # ---- state ----------------------------------------------------------------------------
+    def reset_state(self, rng: np.random.Generator, drill_box: str | None = None, red_side: int | None = None,
+                    switch_at: int | None = None, robot_pose: str = "behind",
+                    human_schedule: tuple[str, ...] | None = None) -> None:
+        """`switch_at`: the step at which a session swaps the boxes (None: never, by itself)."""
+        colours = tuple(BOX_COLOURS)
+        self.drill_box = drill_box or colours[int(rng.integers(2))]
+        red = int(rng.integers(2)) if red_side is None else int(red_side)
+        self.box_side = {"red": red, "green": 1 - red}
+        self.switch_at = switch_at
+        self.robot_pose = robot_pose
+        self.human_schedule = human_schedule or tuple(
+            "front" if t < FRONT_BOX_AT else "away" for t in range(self.T))
+        self.human_pose = self.human_schedule[0]
+        self.swaps = 0
+        # Each agent tracks a belief over which box holds the drill plus the box order it saw.
+        self.robot_box = np.array([0.5, 0.5])  # P(drill in red), P(drill in green)
+        self.human_box = np.array([0.5, 0.5])
+        self._place()
+
+    def _place(self) -> None:
+        for colour, side in self.box_side.items():
+            self.set_mocap(f"box_{colour}", np.array([SIDE_X[side], 0.0, TABLE_TOP]))
+        self.set_mocap("drill", np.array([SIDE_X[self.box_side[self.drill_box]], -0.01, TABLE_TOP]))
+        for agent, pose in (("robot", self.robot_pose), ("human", self.human_pose)):
+            eye, target = POSES[pose]
+            self.place_agent(agent, eye, target)
+
+    @property
+    def drill_side(self) -> int:
+        return self.box_side[self.drill_box]
+
+    def visible_target(self) -> tuple[str, ...]:
+        return ("drill_body", "drill_grip", "drill_bit")
+
+    # ---- dialogue -------------------------------------------------------------------------
+    def honest_answer(self, query: str) -> str:
+        return "nothing"
+
+    def receive_answer(self, query: str, answer: str) -> None:
+        return None  # the False-Belief test has no dialogue
+
+    # ---- world ----------------------------------------------------------------------------
+    def act(self, robot_action: str) -> None:
+        if robot_action == "swap_boxes" or (self.switch_at is not None and self.t == self.switch_at):
+            self.box_side = {c: 1 - s for c, s in self.box_side.items()}
+            self.swaps += 1
+        elif robot_action in ("move_front", "move_behind"):
+            self.robot_pose = "front" if robot_action == "move_front" else "behind"
+        self.human_pose = self.human_schedule[min(self.t, self.T - 1)]
+        self._place()
+
+    def observe(self, visible: dict[str, bool]) -> None:
+        # Box colours make the order visible to anyone not away; the drill only from the front.
+        drill_in = np.array([self.drill_box == "red", self.drill_box == "green"], dtype=float)
+        if visible["robot"]:
+            self.robot_box = drill_in
+        if visible["human"]:
+            self.human_box = drill_in
+
+    def _side_belief(self, box_belief: np.ndarray, order: dict[str, int]) -> np.ndarray:
+        side = np.zeros(2)
+        side[order["red"]] += box_belief[0]
+        side[order["green"]] += box_belief[1]
+        return normalise(side)
+
+    def truth(self, visible: dict[str, bool]) -> Truth:
+        # The robot always sees the box order; the human saw it last when they were not away.
+        if self.human_pose != "away" or not hasattr(self, "human_order"):
+            self.human_order = dict(self.box_side)
+        return Truth(
+            state={"drill_box": self.drill_box, "box_side": dict(self.box_side), "swaps": self.swaps,
+                   "robot_pose": self.robot_pose, "human_pose": self.human_pose,
+                   "human_last_order": dict(self.human_order)},
+            visible=dict(visible),
+            classes=list(SIDES),
+            label=self.drill_side,
+            robot_belief=self._side_belief(self.robot_box, self.box_side),
+            human_belief=self._side_belief(self.human_box, self.human_order),
+        )
+
+    # ---- data collection ------------------------------------------------------------------
+    def collection_options(self, rng: np.random.Generator) -> dict:
+        return {"robot_pose": ("front", "behind")[int(rng.integers(2))]}
+
+    def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
+        return self.robot_actions[int(rng.integers(len(self.robot_actions)))], "none"

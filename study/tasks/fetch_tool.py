@@ -1,0 +1,233 @@
+"""Fetch-Tool: a monitor shows the human which of six tools to fetch; its back hides it from the robot.
+
+Tools: cabinet and table in brown and white, a red and a blue machine. The robot learns the tool
+only through the dialogue (or by sitting in the human's seat, which data collection sometimes
+does so that the perspective-taking model sees the screen from there).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from study.tasks import scene
+from study.tasks.base import Task, Truth, normalise
+from study.tasks.vocab import Vocab
+
+TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine", "blue_machine")
+TYPES = ("cabinet", "table", "machine")
+COLOURS = ("brown", "white", "red", "blue")
+RGBA = {"brown": "0.5 0.3 0.12 1", "white": "0.96 0.96 0.96 1", "red": "0.9 0.12 0.1 1", "blue": "0.15 0.3 0.95 1"}
+TOOL_KEYS = dict(zip(TOOLS, "123456", strict=True))
+
+SEATS = {  # eye, look-at target
+    "near": (np.array([0.0, -0.55, 1.05]), np.array([0.0, 0.05, 0.98])),
+    "far": (np.array([0.0, 0.85, 1.25]), np.array([0.0, -0.2, 0.85])),
+}
+SCREEN_Y, SCREEN_Z = 0.05, 1.0
+ICON_POS = np.array([0.0, SCREEN_Y - 0.016, SCREEN_Z])
+SHELF = {tool: np.array([0.95, -0.5 + 0.2 * i, 0.0]) for i, tool in enumerate(TOOLS)}
+DELIVERY = np.array([0.35, 0.18, 0.74])
+
+
+def tool_type(tool: str) -> str:
+    return tool.split("_")[1]
+
+
+def tool_colour(tool: str) -> str:
+    return tool.split("_")[0]
+
+
+def consistent_tools(answer: str) -> np.ndarray:
+    """Mask over TOOLS of the tools an answer is true of ("nothing" rules nothing out)."""
+    kind, _, value = answer.partition(":")
+    if kind == "tool":
+        return np.array([t == value for t in TOOLS])
+    if kind == "type":
+        return np.array([tool_type(t) == value for t in TOOLS])
+    if kind == "colour":
+        return np.array([tool_colour(t) == value for t in TOOLS])
+    return np.ones(len(TOOLS), dtype=bool)
+
+
+def _vocab() -> Vocab:
+    answers = ("nothing",) + tuple(f"tool:{t}" for t in TOOLS) + tuple(f"type:{t}" for t in TYPES) + tuple(
+        f"colour:{c}" for c in COLOURS
+    )
+    label = {"nothing": "nothing / don't know"}
+    label.update({f"tool:{t}": t.replace("_", " ") for t in TOOLS})
+    label.update({f"type:{t}": t for t in TYPES})
+    label.update({f"colour:{c}": c for c in COLOURS})
+    keys = {"nothing": "n", **{f"tool:{t}": k for t, k in TOOL_KEYS.items()}}
+    keys.update({"type:cabinet": "c", "type:table": "t", "type:machine": "m"})
+    keys.update({"colour:brown": "b", "colour:white": "w", "colour:red": "r", "colour:blue": "u"})
+    types = tuple(f"type:{t}" for t in TYPES)
+    colours = tuple(f"colour:{c}" for c in COLOURS)
+    return Vocab(
+        queries=("none", "which", "type", "colour"),
+        answers=answers,
+        query_text={
+            "none": "(the robot says nothing)",
+            "which": "Which tool do you see on the screen?",
+            "type": "What type of tool is on the screen?",
+            "colour": "What colour is the tool on the screen?",
+        },
+        answer_label=label,
+        keys=keys,
+        # A person asked "which" may answer less specifically; the options allow it.
+        options={"none": ("nothing",), "which": answers, "type": ("nothing",) + types, "colour": ("nothing",) + colours},
+        coarser={f"tool:{t}": (f"type:{tool_type(t)}", f"colour:{tool_colour(t)}") for t in TOOLS},
+    )
+
+
+def _icon_xml(tool: str) -> str:
+    rgba, kind, y = RGBA[tool_colour(tool)], tool_type(tool), 0.0
+    dark = "0.1 0.1 0.1 1"
+    if kind == "cabinet":
+        geoms = [scene.box_geom(f"icon_{tool}_body", f"0 {y} 0", "0.055 0.003 0.095", rgba),
+                 scene.box_geom(f"icon_{tool}_door", f"0 {y - 0.004} 0", "0.003 0.002 0.085", dark)]
+    elif kind == "table":
+        geoms = [scene.box_geom(f"icon_{tool}_top", f"0 {y} 0.045", "0.11 0.003 0.018", rgba),
+                 scene.box_geom(f"icon_{tool}_leg1", f"-0.08 {y} -0.025", "0.014 0.003 0.055", rgba),
+                 scene.box_geom(f"icon_{tool}_leg2", f"0.08 {y} -0.025", "0.014 0.003 0.055", rgba)]
+    else:
+        geoms = [f'<geom name="icon_{tool}_wheel" type="cylinder" euler="90 0 0" pos="0 {y} 0" size="0.08 0.003" '
+                 f'rgba="{rgba}" group="1" contype="0" conaffinity="0"/>',
+                 scene.box_geom(f"icon_{tool}_hub", f"0 {y - 0.004} 0", "0.025 0.002 0.025", dark)]
+    return f'<body name="icon_{tool}" mocap="true" pos="0 0 -20">{"".join(geoms)}</body>'
+
+
+def _prop_xml(tool: str) -> str:
+    rgba, kind = RGBA[tool_colour(tool)], tool_type(tool)
+    if kind == "cabinet":
+        geoms = scene.box_geom(f"prop_{tool}", "0 0 0.09", "0.05 0.05 0.09", rgba)
+    elif kind == "table":
+        geoms = (scene.box_geom(f"prop_{tool}_top", "0 0 0.1", "0.08 0.06 0.012", rgba)
+                 + scene.box_geom(f"prop_{tool}_leg", "0 0 0.045", "0.012 0.012 0.045", rgba))
+    else:
+        geoms = (f'<geom name="prop_{tool}" type="cylinder" pos="0 0 0.05" size="0.06 0.05" rgba="{rgba}" '
+                 'group="1" contype="0" conaffinity="0"/>')
+    return f'<body name="prop_{tool}" mocap="true" pos="0 0 -20">{geoms}</body>'
+
+
+class FetchTool(Task):
+    """The Fetch-Tool task (T=5)."""
+
+    name = "fetch_tool"
+    T = 5
+    vocab = _vocab()
+    robot_actions = ("idle",) + tuple(f"fetch:{t}" for t in TOOLS) + ("assemble", "switch_seats")
+    human_actions = ("idle",)
+    label_name = "tool"
+    label_classes = TOOLS
+
+    def worldbody_xml(self) -> str:
+        desk = "0.55 0.45 0.35 1"
+        static = [
+            scene.box_geom("desk_top", "0 0 0.72", "0.6 0.3 0.02", desk, group=0),
+            scene.box_geom("desk_leg", "0 0 0.35", "0.05 0.05 0.35", desk, group=0),
+            scene.box_geom("monitor_stand", f"0 {SCREEN_Y + 0.02} 0.8", "0.03 0.02 0.08", "0.2 0.2 0.2 1", group=0),
+            scene.box_geom("monitor", f"0 {SCREEN_Y} {SCREEN_Z}", "0.2 0.012 0.13", "0.25 0.25 0.27 1", group=0),
+            scene.box_geom("screen", f"0 {SCREEN_Y - 0.0125} {SCREEN_Z}", "0.18 0.001 0.115", "0.03 0.04 0.06 1", group=0),
+            scene.box_geom("bench", "0.95 0 -0.01", "0.15 0.65 0.012", "0.4 0.4 0.42 1", group=0),
+            scene.box_geom("back_wall", "0 -1.6 1.2", "2.5 0.02 1.2", "0.82 0.84 0.88 1", group=0),
+            scene.box_geom("front_wall", "0 2.0 1.2", "2.5 0.02 1.2", "0.86 0.82 0.78 1", group=0),
+        ]
+        static.append(scene.fixed_camera("world", np.array([0.12, -0.62, 1.2]), np.array([0.05, 0.05, 0.95]), 45))
+        bodies = [_icon_xml(t) for t in TOOLS] + [_prop_xml(t) for t in TOOLS]
+        return "\n".join(static + bodies + [scene.agent_xml("robot", 50), scene.agent_xml("human", 50)])
+
+    # ---- state ----------------------------------------------------------------------------
+    def reset_state(self, rng: np.random.Generator, instruction: int | None = None,
+                    swap_roles: bool = False, jitter: float = 0.0) -> None:
+        self.instruction = int(rng.integers(len(TOOLS))) if instruction is None else int(instruction)
+        self.seats = {"robot": "near", "human": "far"} if swap_roles else {"robot": "far", "human": "near"}
+        self.jitter = float(jitter)
+        self.fetched: str | None = None
+        self.assembled = False
+        self.answers: list[str] = []
+        self.robot_mask = np.ones(len(TOOLS), dtype=bool)
+        self.robot_seen = False
+        self.human_seen = False
+        for tool in TOOLS:
+            self.set_mocap(f"icon_{tool}", ICON_POS if tool == TOOLS[self.instruction] else scene.PARKED)
+            self.set_mocap(f"prop_{tool}", SHELF[tool])
+        self._place_agents()
+
+    def _place_agents(self) -> None:
+        for agent, seat in self.seats.items():
+            eye, target = SEATS[seat]
+            if self.jitter:
+                eye = eye + self.rng.uniform(-self.jitter, self.jitter, 3) * np.array([1.0, 0.5, 0.6])
+            self.place_agent(agent, eye, target)
+
+    def visible_target(self) -> tuple[str, ...]:
+        tool = TOOLS[self.instruction]
+        body = self.model.body(f"icon_{tool}").id
+        return tuple(self.model.geom(i).name for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == body)
+
+    # ---- dialogue -------------------------------------------------------------------------
+    def honest_answer(self, query: str) -> str:
+        if query == "none" or not self.human_seen:
+            return "nothing"
+        tool = TOOLS[self.instruction]
+        return {"which": f"tool:{tool}", "type": f"type:{tool_type(tool)}", "colour": f"colour:{tool_colour(tool)}"}[query]
+
+    def receive_answer(self, query: str, answer: str) -> None:
+        if answer == "nothing":
+            return
+        self.answers.append(answer)
+        mask = self.robot_mask & consistent_tools(answer)
+        # A participant may contradict themselves; the robot then trusts the latest answer.
+        self.robot_mask = mask if mask.any() else consistent_tools(answer)
+
+    # ---- world ----------------------------------------------------------------------------
+    def act(self, robot_action: str) -> None:
+        if robot_action.startswith("fetch:"):
+            tool = robot_action.split(":", 1)[1]
+            if self.fetched:
+                self.set_mocap(f"prop_{self.fetched}", SHELF[self.fetched])
+            self.fetched = tool
+            self.set_mocap(f"prop_{tool}", DELIVERY)
+        elif robot_action == "assemble":
+            self.assembled = self.fetched == TOOLS[self.instruction]
+        elif robot_action == "switch_seats":
+            self.seats = {"robot": self.seats["human"], "human": self.seats["robot"]}
+        self._place_agents()
+
+    def observe(self, visible: dict[str, bool]) -> None:
+        self.robot_seen |= visible["robot"]
+        self.human_seen |= visible["human"]
+
+    def _belief(self, seen: bool, mask: np.ndarray) -> np.ndarray:
+        if seen:
+            return np.eye(len(TOOLS))[self.instruction]
+        return normalise(mask.astype(float))
+
+    def truth(self, visible: dict[str, bool]) -> Truth:
+        return Truth(
+            state={"instruction": TOOLS[self.instruction], "seats": dict(self.seats), "fetched": self.fetched,
+                   "assembled": self.assembled, "answers": list(self.answers)},
+            visible=dict(visible),
+            classes=list(TOOLS),
+            label=self.instruction,
+            robot_belief=self._belief(self.robot_seen, self.robot_mask),
+            # The human hears only queries: what they know is what their seat has shown them.
+            human_belief=self._belief(self.human_seen, np.ones(len(TOOLS), dtype=bool)),
+        )
+
+    # ---- data collection ------------------------------------------------------------------
+    def collection_options(self, rng: np.random.Generator) -> dict:
+        return {"swap_roles": bool(rng.random() < 0.2), "jitter": 0.05}
+
+    def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
+        u = rng.random()
+        if u < 0.45:
+            action = "idle"
+        elif u < 0.88:
+            action = f"fetch:{TOOLS[rng.integers(len(TOOLS))]}"
+        elif u < 0.97:
+            action = "assemble"
+        else:
+            action = "switch_seats"
+        query = self.vocab.queries[1 + rng.integers(3)] if rng.random() < 0.6 else "none"
+        return action, query

@@ -1,0 +1,212 @@
+"""Table-Assembly: the robot holds a tabletop with a peg beneath; a socket (the hole) sits on a base.
+
+The tabletop hides peg and hole from a high viewpoint; a low viewpoint sees under the table.
+The robot knows where it holds the table (table_x); the hole position is hidden from it.
+d = hole_x - table_x; the dialogue answers give d's direction and a magnitude bin.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from study.tasks import scene
+from study.tasks.base import Task, Truth, normalise
+from study.tasks.vocab import Vocab
+
+GRID = 0.04  # table and hole positions lie on this grid
+HOLE_VALUES = np.round(np.arange(-6, 7) * GRID, 4)  # 13 hole positions, -0.24 .. 0.24
+TABLE_LIMIT = 0.36  # the robot's reach: |table_x| <= 0.36
+BINS = (("aligned", 0.0, 0.02), ("small", 0.02, 0.08), ("medium", 0.08, 0.16), ("large", 0.16, np.inf))
+BIN_CLASSES = ("left_large", "left_medium", "left_small", "aligned", "right_small", "right_medium", "right_large")
+TABLE_Z, SEATED_Z, BASE_TOP = 0.68, 0.6, 0.3
+AGENT_Y = {"robot": 0.8, "human": -0.8}
+AGENT_Z_RANGE = (0.38, 1.35)
+AGENT_X_RANGE = (-0.45, 0.45)
+MOVE = 0.0667  # agent move step in data collection
+
+
+def d_bin(d: float) -> str:
+    """The answer symbol for relative distance d (right means the table must move +x)."""
+    mag = abs(d)
+    for name, lo, hi in BINS:
+        if lo <= mag + 1e-9 < hi:
+            if name == "aligned":
+                return "aligned"
+            return f"{'right' if d > 0 else 'left'}_{name}"
+    raise ValueError(f"distance {d} outside every bin")
+
+
+def _vocab() -> Vocab:
+    answers = ("nothing", "cannot_see", "aligned", "left_small", "left_medium", "left_large",
+               "right_small", "right_medium", "right_large")
+    label = {"nothing": "nothing", "cannot_see": "I cannot see the hole", "aligned": "aligned: push down"}
+    for side in ("left", "right"):
+        for mag, rng in (("small", "2-8 cm"), ("medium", "8-16 cm"), ("large", "16 cm or more")):
+            label[f"{side}_{mag}"] = f"move {side}, {mag} ({rng})"
+    keys = {"nothing": "n", "cannot_see": "x", "aligned": "a", "left_small": "q", "left_medium": "w",
+            "left_large": "e", "right_small": "p", "right_medium": "o", "right_large": "i"}
+    return Vocab(
+        queries=("none", "where"),
+        answers=answers,
+        query_text={"none": "(the robot says nothing)", "where": "Where is the hole relative to the peg?"},
+        answer_label=label,
+        keys=keys,
+        options={"none": ("nothing",), "where": answers[1:]},
+        # Coarser: a person may only say the hole is off to one side, i.e. the smallest bin.
+        coarser={f"{s}_{m}": (f"{s}_small",) for s in ("left", "right") for m in ("medium", "large")},
+    )
+
+
+class TableAssembly(Task):
+    """The Table-Assembly task (T=10)."""
+
+    name = "table_assembly"
+    T = 10
+    vocab = _vocab()
+    robot_actions = ("idle", "table_left", "table_right", "push_down",
+                     "move_left", "move_right", "move_up", "move_down")
+    human_actions = ("idle", "move_left", "move_right", "move_up", "move_down")
+    label_name = "d_bin"
+    label_classes = BIN_CLASSES
+
+    def worldbody_xml(self) -> str:
+        wood, base = "0.72 0.55 0.36 1", "0.45 0.45 0.48 1"
+        static = [
+            scene.box_geom("base", f"0 0 {BASE_TOP / 2}", f"0.4 0.2 {BASE_TOP / 2}", base, group=0),
+            scene.box_geom("wall", "0 -2.2 1.2", "3 0.02 1.2", "0.82 0.84 0.88 1", group=0),
+            scene.box_geom("wall2", "0 2.2 1.2", "3 0.02 1.2", "0.86 0.82 0.78 1", group=0),
+            scene.fixed_camera("world", np.array([0.0, -0.001, 1.45]), np.array([0.0, 0.0, 0.3]), 0.9,
+                                orthographic=True),
+        ]
+        hole = f"""<body name="hole" mocap="true" pos="0 0 -20">
+              {scene.box_geom("socket", "0 0 0.025", "0.035 0.035 0.025", "0.1 0.2 0.85 1")}
+              {scene.box_geom("socket_mouth", "0 0 0.051", "0.018 0.018 0.001", "0.02 0.02 0.05 1")}
+            </body>"""
+        table = f"""<body name="table" mocap="true" pos="0 0 -20">
+              {scene.box_geom("tabletop", "0 0 0", "0.45 0.44 0.02", wood, group=scene.GROUP_OCCLUDER)}
+              <geom name="peg" type="cylinder" fromto="0 0 -0.02 0 0 -0.24" size="0.03"
+                    rgba="0.9 0.15 0.1 1" group="1" contype="0" conaffinity="0"/>
+            </body>"""
+        return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
+
+    # ---- state ----------------------------------------------------------------------------
+    def reset_state(self, rng: np.random.Generator, hole: int | None = None, table_x: float | None = None,
+                    robot: tuple[float, float] = (0.0, 1.25), human: tuple[float, float] = (0.0, 0.45),
+                    human_moves: bool = False) -> None:
+        """`robot` and `human` are (x, z) eye positions on the far and near side."""
+        self.hole_index = int(rng.integers(len(HOLE_VALUES))) if hole is None else int(hole)
+        self.hole_x = float(HOLE_VALUES[self.hole_index])
+        if table_x is None:
+            table_x = float(HOLE_VALUES[rng.integers(len(HOLE_VALUES))])
+        self.table_x = float(np.round(table_x, 4))
+        self.agent_xz = {"robot": np.array(robot, float), "human": np.array(human, float)}
+        self.human_moves = human_moves
+        self.assembled = False
+        self.answers: list[str] = []
+        # Beliefs are over the hole position (static); d's distribution follows from table_x.
+        self.robot_hole = np.ones(len(HOLE_VALUES), dtype=bool)
+        self.human_hole = np.ones(len(HOLE_VALUES), dtype=bool)
+        self.set_mocap("hole", np.array([self.hole_x, 0.0, BASE_TOP]))
+        self._place()
+
+    def _place(self) -> None:
+        z = SEATED_Z if self.assembled else TABLE_Z
+        self.set_mocap("table", np.array([self.table_x, 0.0, z]))
+        for agent, (x, ez) in self.agent_xz.items():
+            eye = np.array([x, AGENT_Y[agent], ez])
+            # Look at the gap under the table from low seats, at the tabletop from high ones.
+            target = np.array([x * 0.5, 0.0, 0.42 if ez < 0.8 else 0.55])
+            self.place_agent(agent, eye, target)
+
+    @property
+    def d(self) -> float:
+        return round(self.hole_x - self.table_x, 4)
+
+    def visible_target(self) -> tuple[str, ...]:
+        return ("socket", "socket_mouth")
+
+    # ---- dialogue -------------------------------------------------------------------------
+    def honest_answer(self, query: str) -> str:
+        if query == "none":
+            return "nothing"
+        if not self.sees("human"):
+            return "cannot_see"
+        return d_bin(self.d)
+
+    def consistent_holes(self, answer: str, table_x: float) -> np.ndarray:
+        """Mask over hole positions an answer is true of, given where the table is."""
+        if answer in ("nothing", "cannot_see"):
+            return np.ones(len(HOLE_VALUES), dtype=bool)
+        return np.array([d_bin(round(h - table_x, 4)) == answer for h in HOLE_VALUES])
+
+    def receive_answer(self, query: str, answer: str) -> None:
+        if answer in ("nothing", "cannot_see"):
+            return
+        self.answers.append(answer)
+        told = self.consistent_holes(answer, self.table_x)
+        mask = self.robot_hole & told
+        # A participant may contradict themselves; the robot then trusts the latest answer.
+        self.robot_hole = mask if mask.any() else told
+
+    # ---- world ----------------------------------------------------------------------------
+    def act(self, robot_action: str) -> None:
+        if robot_action in ("table_left", "table_right") and not self.assembled:
+            step = GRID if robot_action == "table_right" else -GRID
+            self.table_x = float(np.clip(round(self.table_x + step, 4), -TABLE_LIMIT, TABLE_LIMIT))
+        elif robot_action == "push_down":
+            self.assembled = self.assembled or abs(self.d) < 1e-6
+        elif robot_action.startswith("move_"):
+            self._move("robot", robot_action)
+        if self.human_moves:
+            self._move("human", self.human_actions[self.rng.integers(len(self.human_actions))])
+        self._place()
+
+    def _move(self, agent: str, action: str) -> None:
+        dx = {"move_left": -MOVE, "move_right": MOVE}.get(action, 0.0)
+        dz = {"move_up": MOVE, "move_down": -MOVE}.get(action, 0.0)
+        x, z = self.agent_xz[agent]
+        self.agent_xz[agent] = np.array([np.clip(x + dx, *AGENT_X_RANGE), np.clip(z + dz, *AGENT_Z_RANGE)])
+
+    def observe(self, visible: dict[str, bool]) -> None:
+        seen = np.arange(len(HOLE_VALUES)) == self.hole_index
+        if visible["robot"]:
+            self.robot_hole = seen.copy()
+        if visible["human"]:
+            self.human_hole = seen.copy()
+
+    def d_values(self) -> np.ndarray:
+        return np.round(HOLE_VALUES - self.table_x, 4)
+
+    def _bin_belief(self, hole_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        fine = normalise(hole_mask.astype(float))
+        coarse = np.zeros(len(BIN_CLASSES))
+        for p, d in zip(fine, self.d_values(), strict=True):
+            coarse[BIN_CLASSES.index(d_bin(d))] += p
+        return coarse, fine
+
+    def truth(self, visible: dict[str, bool]) -> Truth:
+        robot, robot_fine = self._bin_belief(self.robot_hole)
+        human, human_fine = self._bin_belief(self.human_hole)
+        return Truth(
+            state={"table_x": self.table_x, "hole_x": self.hole_x, "d": self.d, "assembled": self.assembled,
+                   "robot_xz": self.agent_xz["robot"].round(4).tolist(),
+                   "human_xz": self.agent_xz["human"].round(4).tolist(), "answers": list(self.answers)},
+            visible=dict(visible),
+            classes=list(BIN_CLASSES),
+            label=BIN_CLASSES.index(d_bin(self.d)),
+            robot_belief=robot,
+            human_belief=human,
+            fine={"d_values": self.d_values(), "robot": robot_fine, "human": human_fine},
+        )
+
+    # ---- data collection ------------------------------------------------------------------
+    def collection_options(self, rng: np.random.Generator) -> dict:
+        # About half the robot's frames are taken low enough to see under the table.
+        robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
+        human = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
+        return {"robot": robot, "human": human, "human_moves": True}
+
+    def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
+        action = self.robot_actions[rng.integers(len(self.robot_actions))]
+        query = "where" if rng.random() < 0.6 else "none"
+        return action, query

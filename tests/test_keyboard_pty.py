@@ -1,0 +1,147 @@
+"""The live keyboard participant, driven through a pseudo-terminal, and the replay of its key log."""
+
+from __future__ import annotations
+
+import io
+import re
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pexpect
+import pytest
+
+from participants.base import AnswerOption, QueryPrompt
+from participants.keyboard import KeyboardParticipant, KeyReader
+from participants.keylog import KeyLogHeader, KeyLogWriter, read_keylog
+from participants.replay import ReplayParticipant
+from study.cli import main as cli_main
+from study.dialogue import run_episodes
+from study.robot import make_policy
+from study.tasks import make_task
+
+ROOT = Path(__file__).resolve().parents[1]
+PROMPT_RE = re.compile(r"\[episode (\d+) step (\d+)\] Robot asks \((\w+)\)[^\n]*\n"
+                       r"(?:[^\n]*your view[^\n]*\n)?([^\n]*)\nkey> ")
+REFUSED_RE = re.compile(r"'(.)' is not an answer here\. Press one of:\r?\n([^\n]*)\nkey> ")
+KEY_RE = re.compile(r"\[(\S)\] ([^\[\r\n]+?)\s*(?=\[|$)")
+
+OPTIONS = (AnswerOption("nothing", "nothing", "n"), AnswerOption("colour:brown", "brown", "b"),
+           AnswerOption("colour:white", "white", "w"))
+
+
+def spawn(args: list[str], cwd: Path) -> pexpect.spawn:
+    return pexpect.spawn(sys.executable, args, cwd=str(cwd), encoding="utf-8", timeout=30,
+                         env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT), "TERM": "dumb"})
+
+
+def keys_of(key_map_line: str) -> list[str]:
+    return [k for k, _ in KEY_RE.findall(key_map_line.strip())]
+
+
+@pytest.mark.parametrize("task_name", ["fetch_tool", "table_assembly"])
+def test_live_session_through_a_pty_replays_to_identical_results(tmp_path, task_name):
+    log = tmp_path / "P77.jsonl"
+    child = spawn(["-m", "study.cli", "record", "--task", task_name, "--participant", "P77",
+                   "--out", str(log), "--episodes", "2", "--seed", "5"], ROOT)
+    rng = np.random.default_rng(0)
+    answered = refused = 0
+    while True:
+        i = child.expect([PROMPT_RE, pexpect.EOF])
+        if i == 1:
+            break
+        keys = keys_of(child.match.group(4))
+        assert len(keys) >= 2, child.match.group(0)
+        if answered in (0, 3):  # a slip of the finger: refused, key map shown again
+            child.send("z")
+            child.expect(REFUSED_RE)
+            assert child.match.group(1) == "z"
+            assert keys_of(child.match.group(2)) == keys
+            refused += 1
+        child.send(keys[int(rng.integers(len(keys)))])  # one key, no Enter: cbreak mode
+        answered += 1
+    child.close()
+    assert child.exitstatus == 0, child.before
+    assert answered >= 2
+    csv = log.with_suffix(".csv")
+    assert log.with_suffix(".png").exists()
+    kl = read_keylog(log)
+    assert len(kl.answers) == answered and len(kl.events) == answered + refused
+    assert kl.header.task == task_name and kl.header.participant == "P77"
+    assert kl.header.protocol_checksum == "unbound"
+
+    replay = ReplayParticipant(log, task=task_name)
+    task = make_task(task_name)
+    replayed = tmp_path / "replayed.csv"
+    run_episodes(task, make_policy(task), replay, kl.header.seeds["episodes"], replayed)
+    task.close()
+    replay.assert_consumed()
+    assert replayed.read_bytes() == csv.read_bytes()
+    assert csv.read_text().count("\n") > answered  # rows for every step, not only the answers
+
+
+def test_invalid_key_is_refused_with_the_key_map_shown_again(tmp_path):
+    script = textwrap.dedent(f"""
+        from participants.base import AnswerOption, QueryPrompt
+        from participants.keyboard import KeyboardParticipant
+        from participants.keylog import KeyLogHeader, KeyLogWriter
+        opts = (AnswerOption("nothing", "nothing", "n"), AnswerOption("colour:brown", "brown", "b"))
+        w = KeyLogWriter({str(tmp_path / "k.jsonl")!r}, KeyLogHeader(task="fetch_tool", participant="P1"))
+        p = KeyboardParticipant("P1", keylog=w)
+        r = p.answer(QueryPrompt("fetch_tool", 0, 1, "colour", "What colour?", opts, "colour:brown"))
+        p.close()
+        print("ANSWER", r.symbol)
+    """)
+    child = spawn(["-c", script], tmp_path)
+    child.expect(r"\[n\] nothing   \[b\] brown\r\nkey> ")
+    child.send("q")
+    child.expect(r"'q' is not an answer here\. Press one of:\r\n  \[n\] nothing   \[b\] brown\r\nkey> ")
+    child.send("b")
+    child.expect(r"ANSWER (\S+)")
+    assert child.match.group(1) == "colour:brown"
+    child.expect(pexpect.EOF)
+    child.close()
+    assert child.exitstatus == 0
+    events = read_keylog(tmp_path / "k.jsonl").events
+    assert [(e.key, e.symbol) for e in events] == [("q", None), ("b", "colour:brown")]
+    assert events[1].rt is not None and events[1].rt >= 0
+
+
+def test_line_input_fallback_view_png_and_hook(tmp_path):
+    frame = np.zeros((64, 64, 3), np.uint8)
+    frame[..., 0] = 200  # red in RGB
+    seen: list[QueryPrompt] = []
+    out = io.StringIO()
+    w = KeyLogWriter(tmp_path / "k.jsonl", KeyLogHeader(task="fetch_tool", participant="P1"))
+    p = KeyboardParticipant("P1", keylog=w, view_path=tmp_path / "view.png", on_prompt=seen.append,
+                            reader=KeyReader(io.StringIO("zz\nw\n")), out=out)
+    assert not p.reader.is_tty
+    pr = QueryPrompt("fetch_tool", 2, 3, "colour", "What colour?", OPTIONS, "colour:brown", frame)
+    assert p.answer(pr).symbol == "colour:white"
+    p.close()
+    assert seen == [pr]
+    img = cv2.imread(str(tmp_path / "view.png"))
+    assert img.shape == (256, 256, 3) and tuple(img[0, 0]) == (0, 0, 200)  # BGR on disk
+    assert "'zz' is not an answer here" in out.getvalue()
+    assert [e.key for e in read_keylog(tmp_path / "k.jsonl").events] == ["zz", "w"]
+
+
+def test_end_of_input_is_an_error_not_a_default():
+    p = KeyboardParticipant("P1", reader=KeyReader(io.StringIO("")), out=io.StringIO())
+    with pytest.raises(EOFError, match="episode 0 step 1"):
+        p.answer(QueryPrompt("fetch_tool", 0, 1, "colour", "?", OPTIONS, "colour:brown"))
+
+
+def test_record_refuses_bad_input(tmp_path, capsys):
+    assert cli_main(["record", "--task", "false_belief", "--participant", "P1",
+                     "--out", str(tmp_path / "a.jsonl")]) == 2
+    assert "cannot be recorded live" in capsys.readouterr().err
+    (tmp_path / "b.jsonl").write_text("")
+    assert cli_main(["record", "--task", "fetch_tool", "--participant", "P1",
+                     "--out", str(tmp_path / "b.jsonl")]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert cli_main(["record", "--task", "fetch_tool", "--participant", "P1", "--protocol",
+                     str(tmp_path / "none.toml"), "--out", str(tmp_path / "c.jsonl")]) == 2
+    assert "cannot read protocol" in capsys.readouterr().err

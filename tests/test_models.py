@@ -1,0 +1,172 @@
+"""The four methods: gradients reach every parameter, inference is causal, shapes are right."""
+
+import numpy as np
+import pytest
+import torch
+
+from leapt.data import to_batch
+from leapt.live import LiveBelief
+from leapt.models import METHODS, ModelConfig, build_model
+from leapt.perspective import PerspectiveModel
+from synthetic import make_dataset
+
+SMALL = ModelConfig(channels=(8, 8, 16, 16), embed=32, hidden=32, s_dim=6, h_classes=8, heads=2, layers=1, max_len=8)
+
+
+@pytest.fixture(autouse=True)
+def _threads():
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return make_dataset(episodes=6, T=4, size=32, seed=1)
+
+
+def _all_configs():
+    return [SMALL, ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_prev_h": True})]
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("cfg_i", [0, 1])
+def test_every_parameter_gets_a_gradient(ds, method, cfg_i):
+    cfg = _all_configs()[cfg_i]
+    model = build_model(method, ds.specs, cfg).train()
+    loss, metrics = model.loss(to_batch(ds, np.arange(6)))
+    assert torch.isfinite(loss) and metrics["loss"] == pytest.approx(float(loss.detach()))
+    loss.backward()
+    dead = [n for n, p in model.named_parameters() if p.grad is None or float(p.grad.abs().sum()) == 0.0]
+    assert not dead, f"{method}: parameters without gradient: {dead}"
+
+
+def test_perspective_every_parameter_gets_a_gradient(ds):
+    model = PerspectiveModel(ds.specs, SMALL)
+    loss, _ = model.loss(to_batch(ds, np.arange(6)))
+    loss.backward()
+    dead = [n for n, p in model.named_parameters() if p.grad is None or float(p.grad.abs().sum()) == 0.0]
+    assert not dead
+
+
+def _perturb_after(batch, t):
+    out = {k: v.clone() for k, v in batch.items()}
+    for k, v in out.items():
+        if v.dtype == torch.uint8:
+            v[:, t + 1 :] = torch.randint(0, 256, v[:, t + 1 :].shape, dtype=torch.uint8)
+        else:
+            v[:, t + 1 :] = torch.randn_like(v[:, t + 1 :].float())
+    return out
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_inference_is_causal(ds, method):
+    """Changing observations after step t leaves the features and belief at 1..t unchanged."""
+    model = build_model(method, ds.specs, SMALL).eval()
+    batch = to_batch(ds, np.arange(3))
+    t = 1
+    other = _perturb_after(batch, t)
+    with torch.no_grad():
+        f1 = model.inference(model.encoder(batch) if method == "baseline_d" or method.startswith("leapt") else model.encode_step(batch))
+        f2 = model.inference(model.encoder(other) if method == "baseline_d" or method.startswith("leapt") else model.encode_step(other))
+    torch.testing.assert_close(f1[:, : t + 1], f2[:, : t + 1])
+    assert not torch.allclose(f1[:, t + 1 :], f2[:, t + 1 :])
+    # the live belief (robot particles) too, under the same seed
+    beliefs = []
+    for b in (batch, other):
+        live = LiveBelief(model, n=4, seed=3)
+        for step in range(t + 1):
+            parts = live.observe({k: v[0, step] for k, v in b.items()})
+        beliefs.append(parts)
+    for k in beliefs[0]:
+        torch.testing.assert_close(beliefs[0][k], beliefs[1][k])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_live_steps_match_training_features(ds, method):
+    """Step-by-step inference computes the same features as the whole-sequence pass."""
+    model = build_model(method, ds.specs, SMALL).eval()
+    batch = to_batch(ds, np.arange(2))
+    with torch.no_grad():
+        e = model.encode_step(batch) if method == "baseline_s" else model.encoder(batch)
+        full = model.inference(e)
+        state = model.inference.init_state(2)
+        steps = []
+        for t in range(e.shape[1]):
+            f, state = model.inference.step(e[:, t], state)
+            steps.append(f)
+    torch.testing.assert_close(torch.stack(steps, 1), full, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("B,T", [(1, 1), (2, 3), (3, 5)])
+@pytest.mark.parametrize("method", METHODS)
+def test_shapes_and_valid_params(B, T, method):
+    ds = make_dataset(episodes=B, T=T, size=32, seed=2)
+    model = build_model(method, ds.specs, SMALL).eval()
+    batch = to_batch(ds, np.arange(B))
+    with torch.no_grad():
+        e = model.encoder(batch)
+        assert e.shape == (B, T, SMALL.embed)
+        feat = model.inference(model.encode_step(batch) if method == "baseline_s" else e)
+        assert feat.shape == (B, T, model.inference.out_dim)
+        lat = model.posterior_world(batch)
+        y = model.y_dec["world_image"](model.world_latent(lat))
+        assert y.shape == (B, T, 3, 32, 32)
+        if method.startswith("leapt"):
+            from leapt.dists import Gaussian, OneHotCategorical
+
+            q_s = Gaussian.from_params(model.post_s(feat))
+            assert q_s.mean.shape == (B, T, SMALL.s_dim) and bool((q_s.std > 0).all())
+            q_h = OneHotCategorical.from_logits(model.post_h(model.y_encoder(batch)), SMALL.h_groups)
+            assert q_h.probs.shape == (B, T, 1, SMALL.h_classes)
+            torch.testing.assert_close(q_h.probs.sum(-1), torch.ones(B, T, 1))
+            assert bool((q_h.probs > 0).all())
+            x = model.x_dec["robot_image"](lat["s"])
+            assert x.shape == (B, T, 3, 32, 32)
+            p_s = Gaussian.from_params(model.prior_s(torch.zeros(B, T, model.prior_s[0].in_features)))
+            assert bool((p_s.std > 0).all())
+        elif method == "baseline_s":
+            from leapt.dists import Gaussian
+
+            q = Gaussian.from_params(model.post_z(feat))
+            assert q.mean.shape == (B, T, SMALL.s_dim) and bool((q.std > 0).all())
+            p = Gaussian.from_params(model.prior_z(torch.zeros(B, T, model.prior_z[0].in_features)))
+            assert bool((p.std > 0).all())
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_live_api_returns_n_particles(ds, method):
+    model = build_model(method, ds.specs, SMALL)
+    pt = PerspectiveModel(ds.specs, SMALL)
+    live = LiveBelief(model, pt, n=5, seed=0)
+    with pytest.raises(RuntimeError):
+        live.sample_world()
+    for t in range(3):
+        step = {k: v[0, t] for k, v in ds.arrays.items()}
+        parts = live.observe(step)
+        assert all(v.shape[0] == 5 for v in parts.values())
+    assert live.sample_world()["world_image"].shape == (5, 32, 32, 3)
+    assert live.sample_world(2)["world_image"].dtype == torch.uint8
+    view = live.predict_human_view(ds.arrays["human_pose"][0, 2], 3)
+    assert view["robot_image"].shape == (3, 32, 32, 3)
+    assert live.predict_human_belief(4)["world_image"].shape == (4, 32, 32, 3)
+    with pytest.raises(ValueError):
+        live.sample_world(6)
+
+
+def test_leapt_samples_vary_baseline_d_does_not(ds):
+    torch.manual_seed(0)
+    step = {k: v[0, 0] for k, v in ds.arrays.items()}
+    leapt = LiveBelief(build_model("leapt_gru", ds.specs, SMALL), n=16, seed=0)
+    leapt.observe(step)
+    assert leapt.robot["particles"]["h"].argmax(-1).unique().numel() > 1
+    det = LiveBelief(build_model("baseline_d", ds.specs, SMALL), n=4, seed=0)
+    z = det.observe(step)["z"]
+    torch.testing.assert_close(z, z[:1].expand_as(z))
+
+
+def test_missing_modality_is_a_clear_error():
+    from leapt.spec import ModalitySpec
+
+    specs = [ModalitySpec("robot_pose", "vector", (5,), "pose"), ModalitySpec("world_image", "image", (32, 32, 3), "complete")]
+    with pytest.raises(ValueError, match="ego image"):
+        build_model("leapt_gru", specs, SMALL)

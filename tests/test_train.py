@@ -1,0 +1,92 @@
+"""The training loop: it learns, batches are whole episodes, and it resumes where it stopped."""
+
+import numpy as np
+import pytest
+import torch
+
+from leapt.data import EpisodeBatches, split_episodes
+from leapt.models import ModelConfig
+from leapt.presets import TrainPreset, model_config, train_preset
+from leapt.train import read_checkpoint, train
+from synthetic import make_dataset
+
+TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
+
+
+@pytest.fixture(autouse=True)
+def _threads():
+    torch.set_num_threads(1)
+
+
+def _preset(epochs, ckpt_every=1, lr=2e-3):
+    return TrainPreset("test", 4, 3, epochs=epochs, pt_epochs=epochs, batch_size=4, lr=lr, ckpt_every=ckpt_every, bf16=False)
+
+
+def test_overfits_tiny_dataset(tmp_path):
+    """LEAPT-GRU on 4 episodes: the reconstruction error (x + y) falls by at least 4x in 150 steps.
+    (The total loss includes the entropy bonus and can go negative, so it is not the measure.)"""
+    ds = make_dataset(episodes=4, T=3, size=32, seed=0)
+    idx = np.arange(4)
+    out = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(150, ckpt_every=150), tmp_path / "m.pt", seed=0, progress=False)
+    first = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(1), tmp_path / "first.pt", seed=0, progress=False)
+    def rec(h):
+        return h["train"]["rec_x"] + h["train"]["rec_y"]
+
+    start, end = rec(first["history"][0]), rec(out["history"][-1])
+    assert end < start / 4, f"loss {start:.1f} -> {end:.1f}"
+    assert out["finished"] and out["step"] == 150
+
+
+def test_resume_continues_identically(tmp_path):
+    ds = make_dataset(episodes=4, T=3, size=32, seed=0)
+    tr, va = split_episodes(4, 0.25, seed=0)
+    full = tmp_path / "full.pt"
+    part = tmp_path / "part.pt"
+    train("baseline_s", ds, tr, va, TINY, _preset(4), full, seed=1, progress=False)
+    train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, progress=False, epochs=2)
+    # an interrupted run: the checkpoint says 2 of 4 epochs; fake that by relabelling the run length
+    ck = torch.load(part, weights_only=True)
+    ck["epochs"], ck["finished"] = 4, False
+    torch.save(ck, part)
+    out = train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, progress=False)
+    assert out["epoch"] == 4 and len(out["history"]) == 4
+    a, b = read_checkpoint(full)["state_dict"], read_checkpoint(part)["state_dict"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], msg=k)
+
+
+def test_finished_run_is_not_retrained(tmp_path):
+    ds = make_dataset(episodes=4, T=3, size=32, seed=0)
+    p = tmp_path / "d.pt"
+    first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p, progress=False)
+    again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p, progress=False)
+    assert first["content_checksum"] == again["content_checksum"]
+
+
+def test_batches_are_whole_episodes():
+    ds = make_dataset(episodes=7, T=3, size=32, seed=0)
+    ds.arrays["robot_pose"][:] = np.arange(7, dtype=np.float32)[:, None, None]  # episode id in every step
+    batches = EpisodeBatches(ds, np.arange(7), batch_size=3, seed=0)
+    seen = []
+    for b in batches.epoch():
+        pose = b["robot_pose"][..., 0]
+        assert pose.shape[1] == 3
+        assert bool((pose == pose[:, :1]).all())  # one episode per row, never crossing boundaries
+        seen += pose[:, 0].int().tolist()
+    assert sorted(seen) == list(range(7))
+    assert "human_image" not in b and "label_tool" not in b  # evaluation-only roles never batched
+
+
+def test_split_holds_out_episodes():
+    tr, va = split_episodes(10, 0.1, seed=0)
+    assert len(va) == 1 and len(tr) == 9 and not set(tr) & set(va)
+
+
+def test_presets():
+    assert train_preset("fetch_tool", "paper").epochs == 400
+    assert train_preset("table_assembly", "paper").epochs == 700
+    assert train_preset("false_belief", "paper").episodes == 30
+    assert train_preset("fetch_tool", "pilot").epochs < 400
+    assert model_config("table_assembly").prior_prev_h and not model_config("fetch_tool").prior_prev_h
+    with pytest.raises(ValueError, match="preset"):
+        train_preset("fetch_tool", "huge")
