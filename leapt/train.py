@@ -12,6 +12,7 @@ import hashlib
 import math
 import os
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -185,6 +186,7 @@ def train(
                 return {k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}
 
     steps = len(batches) * (epochs - start)
+    wall0 = time.perf_counter() - (history[-1].get("wall_s", 0.0) if history else 0.0)
     bar = _progress(steps, f"{task}/{method}", progress)
     step = start * len(batches)
     for epoch in range(start, epochs):
@@ -203,7 +205,7 @@ def train(
         last = epoch + 1 == epochs
         if (epoch + 1) % preset.ckpt_every == 0 or last:
             val = evaluate(module, ds, val_idx, preset.batch_size, preset.bf16)
-            history.append({"epoch": epoch + 1, "step": step, "train": m, "val": val})
+            history.append({"epoch": epoch + 1, "step": step, "wall_s": time.perf_counter() - wall0, "train": m, "val": val})
             extra = {"epoch": epoch + 1, "step": step, "finished": last, "history": history,
                      "torch_rng": torch.get_rng_state(), "batch_rng": batches.rng.bit_generator.state}
             save_checkpoint(path, module, meta, opt, extra)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from synthetic import make_dataset
 
 from leapt.data import check_specs
 from leapt.dataset_io import DatasetError
@@ -11,7 +12,6 @@ from leapt.models import ModelConfig
 from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
 from leapt.train import CheckpointError, load_checkpoint, read_checkpoint, train
-from synthetic import make_dataset
 
 TINY = ModelConfig(channels=(8, 8, 16, 16), embed=32, hidden=32, s_dim=6, h_classes=8, heads=2, layers=1, max_len=8)
 PRESET = TrainPreset("test", 4, 3, epochs=1, pt_epochs=1, batch_size=4, lr=1e-3, ckpt_every=1, bf16=False)

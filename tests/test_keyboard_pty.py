@@ -13,12 +13,12 @@ import numpy as np
 import pexpect
 import pytest
 
-from participants.base import AnswerOption, QueryPrompt
+from participants.base import AnswerOption, Participant, QueryPrompt, Response
 from participants.keyboard import KeyboardParticipant, KeyReader
 from participants.keylog import KeyLogHeader, KeyLogWriter, read_keylog
 from participants.replay import ReplayParticipant
 from study.cli import main as cli_main
-from study.dialogue import run_episodes
+from study.dialogue import episode_seed, run_episodes
 from study.robot import make_policy
 from study.tasks import make_task
 
@@ -41,36 +41,66 @@ def keys_of(key_map_line: str) -> list[str]:
     return [k for k, _ in KEY_RE.findall(key_map_line.strip())]
 
 
+class PtyDriver(Participant):
+    """Plays the person at the pty, in lockstep with its own copy of the world (same seeds).
+
+    Fetch-Tool: any key of the printed map. Table-Assembly: the honest key or "cannot see" (an
+    answer no hole position fits is outside what this test is about).
+    """
+
+    participant_id = "P77"
+
+    def __init__(self, child: pexpect.spawn, task_name: str) -> None:
+        self.child, self.task_name = child, task_name
+        self.rng = np.random.default_rng(0)
+        self.answered = self.refused = 0
+
+    def answer(self, prompt: QueryPrompt) -> Response:
+        self.child.expect(PROMPT_RE)
+        ep, st, query, key_line = self.child.match.groups()
+        assert (int(ep), int(st), query) == (prompt.episode, prompt.step, prompt.query)
+        keys = keys_of(key_line)
+        assert keys == [o.key for o in prompt.options]
+        if self.answered in (0, 3):  # a slip of the finger: refused, key map shown again
+            self.child.send("z")
+            self.child.expect(REFUSED_RE)
+            assert self.child.match.group(1) == "z"
+            assert keys_of(self.child.match.group(2)) == keys
+            self.refused += 1
+        if self.task_name == "fetch_tool":
+            key = keys[int(self.rng.integers(len(keys)))]
+        else:
+            honest = prompt.option(prompt.honest_answer).key
+            key = honest if self.rng.random() < 0.8 else "x"
+        self.child.send(key)  # one key, no Enter: cbreak mode
+        self.answered += 1
+        opt = prompt.option_for_key(key)
+        assert opt is not None
+        return Response(opt.symbol, 0.0)
+
+
 @pytest.mark.parametrize("task_name", ["fetch_tool", "table_assembly"])
 def test_live_session_through_a_pty_replays_to_identical_results(tmp_path, task_name):
     log = tmp_path / "P77.jsonl"
     child = spawn(["-m", "study.cli", "record", "--task", task_name, "--participant", "P77",
                    "--out", str(log), "--episodes", "2", "--seed", "5"], ROOT)
-    rng = np.random.default_rng(0)
-    answered = refused = 0
-    while True:
-        i = child.expect([PROMPT_RE, pexpect.EOF])
-        if i == 1:
-            break
-        keys = keys_of(child.match.group(4))
-        assert len(keys) >= 2, child.match.group(0)
-        if answered in (0, 3):  # a slip of the finger: refused, key map shown again
-            child.send("z")
-            child.expect(REFUSED_RE)
-            assert child.match.group(1) == "z"
-            assert keys_of(child.match.group(2)) == keys
-            refused += 1
-        child.send(keys[int(rng.integers(len(keys)))])  # one key, no Enter: cbreak mode
-        answered += 1
+    mirror = make_task(task_name)
+    driver = PtyDriver(child, task_name)
+    mirror_rows = run_episodes(mirror, make_policy(mirror), driver,
+                               [episode_seed(5, e) for e in range(2)])
+    mirror.close()
+    child.expect(pexpect.EOF)
     child.close()
     assert child.exitstatus == 0, child.before
-    assert answered >= 2
+    answered, refused = driver.answered, driver.refused
+    assert answered >= 2 and refused >= 1
     csv = log.with_suffix(".csv")
     assert log.with_suffix(".png").exists()
     kl = read_keylog(log)
     assert len(kl.answers) == answered and len(kl.events) == answered + refused
     assert kl.header.task == task_name and kl.header.participant == "P77"
     assert kl.header.protocol_checksum == "unbound"
+    assert [e.symbol for e in kl.answers] == [r["answer"] for r in mirror_rows if r["query"] != "none"]
 
     replay = ReplayParticipant(log, task=task_name)
     task = make_task(task_name)
@@ -84,7 +114,7 @@ def test_live_session_through_a_pty_replays_to_identical_results(tmp_path, task_
 
 def test_invalid_key_is_refused_with_the_key_map_shown_again(tmp_path):
     script = textwrap.dedent(f"""
-        from participants.base import AnswerOption, QueryPrompt
+        from participants.base import AnswerOption, Participant, QueryPrompt, Response
         from participants.keyboard import KeyboardParticipant
         from participants.keylog import KeyLogHeader, KeyLogWriter
         opts = (AnswerOption("nothing", "nothing", "n"), AnswerOption("colour:brown", "brown", "b"))

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 import torch
+from synthetic import make_dataset
 
 from leapt.data import to_batch
 from leapt.live import LiveBelief
 from leapt.models import METHODS, ModelConfig, build_model
 from leapt.perspective import PerspectiveModel
-from synthetic import make_dataset
 
 SMALL = ModelConfig(channels=(8, 8, 16, 16), embed=32, hidden=32, s_dim=6, h_classes=8, heads=2, layers=1, max_len=8)
 
@@ -48,9 +48,16 @@ def test_perspective_every_parameter_gets_a_gradient(ds):
     assert not dead
 
 
+def _features(model, batch):
+    """The inference features as in training (Baseline-S with its y inputs present)."""
+    if model.method == "baseline_s":
+        return model._features(batch, drop=False)
+    return model.inference(model.encoder(batch))
+
+
 def _perturb_after(batch, t):
     out = {k: v.clone() for k, v in batch.items()}
-    for k, v in out.items():
+    for v in out.values():
         if v.dtype == torch.uint8:
             v[:, t + 1 :] = torch.randint(0, 256, v[:, t + 1 :].shape, dtype=torch.uint8)
         else:
@@ -66,8 +73,7 @@ def test_inference_is_causal(ds, method):
     t = 1
     other = _perturb_after(batch, t)
     with torch.no_grad():
-        f1 = model.inference(model.encoder(batch) if method == "baseline_d" or method.startswith("leapt") else model.encode_step(batch))
-        f2 = model.inference(model.encoder(other) if method == "baseline_d" or method.startswith("leapt") else model.encode_step(other))
+        f1, f2 = _features(model, batch), _features(model, other)
     torch.testing.assert_close(f1[:, : t + 1], f2[:, : t + 1])
     assert not torch.allclose(f1[:, t + 1 :], f2[:, t + 1 :])
     # the live belief (robot particles) too, under the same seed

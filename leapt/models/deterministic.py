@@ -7,7 +7,6 @@ summed reconstruction error of x and y. Its N "particles" are N copies of the on
 
 from __future__ import annotations
 
-import torch
 from torch import Tensor
 
 from leapt.models.base import ModelConfig, WorldModel

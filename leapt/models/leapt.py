@@ -88,7 +88,11 @@ class LeaptModel(WorldModel):
         rec_x = self._recon(self.x_dec, self.ego_targets, s, batch)
         rec_y = self._recon(self.y_dec, self.complete_specs, torch.cat([s, h], -1), batch)
         ent = marginal_entropy(q_h.probs)
-        loss = (rec_x + rec_y + kl_s + kl_h).mean() - c.entropy_bonus * ent
+        q_ent = q_h.entropy().mean()
+        # distinct codes (high marginal entropy) that are each used confidently (low per-sample
+        # entropy): together a mutual-information bonus I(y; h) on q; the marginal term alone was
+        # met by near-uniform q and left 6 tools on 3 codes here
+        loss = (rec_x + rec_y + kl_s + kl_h).mean() - c.entropy_bonus * ent + c.confidence_bonus * q_ent
         metrics = {
             "loss": float(loss.detach()),
             "rec_x": float(rec_x.detach().mean()),
@@ -96,7 +100,7 @@ class LeaptModel(WorldModel):
             "kl_s": float(torch.cat([raw_s1, raw_st], 1).mean()),
             "kl_h": float(raw_h.mean()),
             "ent_h": float(ent.detach()),  # batch-marginal entropy of q(h | y): codebook use
-            "qent_h": float(q_h.entropy().detach().mean()),  # per-sample entropy: should fall
+            "qent_h": float(q_ent.detach()),  # per-sample entropy: should fall
         }
         return loss, metrics
 

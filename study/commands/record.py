@@ -86,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
             done += 1
             print(f"-- episode {episode} done ({done}/{len(seeds)})", flush=True)
     except EOFError as err:
-        raise UserError(f"{err}; the answers given are kept in {out} and the {done} finished "
-                        f"episode(s) in {csv_path}") from err
+        finished = f"the {done} finished episode(s) in {csv_path}" if done else "no episode finished"
+        raise UserError(f"{err}; the answers given are kept in {out}, {finished}") from err
     finally:
         person.close()
         task.close()

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed for initialisation, batching and the split (default 0)")
     p.add_argument("--epochs", type=int, default=None, help="override the preset's number of epochs (for quick tries)")
     p.add_argument("--no-resume", action="store_true", help="start from scratch even if a checkpoint exists")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: on a shared 2-core CPU two threads ran 13x slower)")
     p.set_defaults(func=run)
 
 

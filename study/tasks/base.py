@@ -19,11 +19,11 @@ import numpy as np
 from leapt.spec import ModalitySpec
 from participants.base import QueryPrompt
 from study.tasks import scene
+from study.tasks.render import BatchRenderer
 from study.tasks.vocab import Vocab
 
 CAMERAS = ("robot", "human", "world")
 SEG_MIN_PIXELS = 4  # at 128x128: a few pixels of the object make it "seen"
-_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 @dataclass
@@ -71,9 +71,7 @@ class Task(ABC):
         xml = scene.scene_xml(self.worldbody_xml(), size, seg_size, self.name)
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
-        self._rgb = mujoco.Renderer(self.model, size, size)
-        self._seg = mujoco.Renderer(self.model, seg_size, seg_size)
-        self._seg.enable_segmentation_rendering()
+        self._renderer = BatchRenderer(self.model, max(3 * size, 2 * seg_size), max(size, seg_size))
         self._options = {cam: self._scene_option(cam) for cam in CAMERAS}
         self._eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.t = 0
@@ -112,27 +110,33 @@ class Task(ABC):
         eye, target = self._eyes[agent]
         return scene.pose_vector(eye, target)
 
+    def render_all(self, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.ndarray]:
+        """RGB frames (uint8 HxWx3, the task's size) of several cameras in one batched pass."""
+        frames = self._renderer.rgb(self.data, [(c, self._options[c]) for c in cameras], self.size)
+        return dict(zip(cameras, frames, strict=True))
+
     def render(self, camera: str) -> np.ndarray:
-        """RGB frame of `camera` at the task's size, uint8 HxWx3."""
-        self._rgb.update_scene(self.data, camera=camera, scene_option=self._options[camera])
-        return self._rgb.render().copy()
+        """RGB frame of one camera at the task's size, uint8 HxWx3."""
+        return self.render_all((camera,))[camera]
+
+    def segmentation_all(self, cameras: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Geom id per pixel (-1: background) at the segmentation size, batched over cameras."""
+        maps = self._renderer.segmentation(self.data, [(c, self._options[c]) for c in cameras], self.seg_size)
+        return dict(zip(cameras, maps, strict=True))
 
     def segmentation(self, camera: str) -> np.ndarray:
-        """Geom id per pixel (-1 for background) at the segmentation size."""
-        self._seg.update_scene(self.data, camera=camera, scene_option=self._options[camera])
-        seg = self._seg.render()
-        ids = seg[..., 0].copy()
-        ids[seg[..., 1] != _GEOM] = -1
-        return ids
+        return self.segmentation_all((camera,))[camera]
+
+    def sees_all(self, cameras: tuple[str, ...], geoms: tuple[str, ...] | None = None) -> dict[str, bool]:
+        """Whether each camera sees at least a few pixels of `geoms` (default: the hidden thing)."""
+        ids = self.geom_ids(geoms or self.visible_target())
+        return {c: int(np.isin(m, ids).sum()) >= SEG_MIN_PIXELS for c, m in self.segmentation_all(cameras).items()}
 
     def sees(self, camera: str, geoms: tuple[str, ...] | None = None) -> bool:
-        """Whether `camera` sees at least a few pixels of `geoms` (default: the hidden thing)."""
-        ids = self.geom_ids(geoms or self.visible_target())
-        return int(np.isin(self.segmentation(camera), ids).sum()) >= SEG_MIN_PIXELS
+        return self.sees_all((camera,), geoms)[camera]
 
     def close(self) -> None:
-        self._rgb.close()
-        self._seg.close()
+        self._renderer.close()
 
     # ---- the step protocol ----------------------------------------------------------------
     def reset(self, seed: int, **options) -> Step:
@@ -157,8 +161,8 @@ class Task(ABC):
 
     def _finish_step(self, answer: str, query: str, action: str) -> Step:
         mujoco.mj_forward(self.model, self.data)
-        images = {cam: self.render(cam) for cam in CAMERAS}
-        visible = {agent: self.sees(agent) for agent in ("robot", "human")}
+        images = self.render_all()
+        visible = self.sees_all(("robot", "human"))
         self.observe(visible)
         return Step(
             t=self.t,

@@ -63,7 +63,7 @@ def box_geom(name: str, pos: str, size: str, rgba: str, group: int = GROUP_OBJEC
 
 def scene_xml(worldbody: str, size: int, seg_size: int, title: str) -> str:
     """Wrap a worldbody in a model with fast offscreen rendering settings (no shadows, no MSAA)."""
-    off = max(size, seg_size)
+    off = max(3 * size, 2 * seg_size)  # batched rendering draws cameras side by side
     return f"""
 <mujoco model="{title}">
   <visual>

@@ -90,10 +90,14 @@ class TableAssembly(Task):
         return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
 
     # ---- state ----------------------------------------------------------------------------
-    def reset_state(self, rng: np.random.Generator, hole: int | None = None, table_x: float | None = None,
+    def reset_state(self, rng: np.random.Generator, hole: int | None = None, table_x: float | None = 0.0,
                     robot: tuple[float, float] = (0.0, 1.25), human: tuple[float, float] = (0.0, 0.45),
                     human_moves: bool = False) -> None:
-        """`robot` and `human` are (x, z) eye positions on the far and near side."""
+        """`robot` and `human` are (x, z) eye positions on the far and near side.
+
+        By default the robot brings the tabletop to the middle of the base (table_x = 0), so
+        |d| <= 0.24 and the peg can be aligned within an episode; `table_x=None` draws it.
+        """
         self.hole_index = int(rng.integers(len(HOLE_VALUES))) if hole is None else int(hole)
         self.hole_x = float(HOLE_VALUES[self.hole_index])
         if table_x is None:
@@ -145,8 +149,12 @@ class TableAssembly(Task):
         self.answers.append(answer)
         told = self.consistent_holes(answer, self.table_x)
         mask = self.robot_hole & told
-        # A participant may contradict themselves; the robot then trusts the latest answer.
-        self.robot_hole = mask if mask.any() else told
+        # A participant may contradict themselves (the robot then trusts the latest answer) or
+        # give an answer no hole position fits (then it is ignored: nothing can be learnt from it).
+        if mask.any():
+            self.robot_hole = mask
+        elif told.any():
+            self.robot_hole = told
 
     # ---- world ----------------------------------------------------------------------------
     def act(self, robot_action: str) -> None:
@@ -204,7 +212,7 @@ class TableAssembly(Task):
         # About half the robot's frames are taken low enough to see under the table.
         robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
         human = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
-        return {"robot": robot, "human": human, "human_moves": True}
+        return {"robot": robot, "human": human, "human_moves": True, "table_x": None}
 
     def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
         action = self.robot_actions[rng.integers(len(self.robot_actions))]

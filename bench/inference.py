@@ -1,0 +1,88 @@
+"""Latency of one live step for all four methods together, N particles (SPEC §8: <= 50 ms at N=32).
+
+    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--ckpt checkpoints/<task>]
+
+Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
+particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
+human inference) plus ``sample_world`` and ``predict_human_view``. Trained checkpoints are used
+when present (the latency does not depend on the weights). One thread, fp32 (inference is faster
+without autocast at these sizes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from leapt.dataset_io import load_dataset  # noqa: E402
+from leapt.live import LiveBelief  # noqa: E402
+from leapt.models import METHODS  # noqa: E402
+from leapt.presets import model_config  # noqa: E402
+from leapt.train import build_module, load_checkpoint  # noqa: E402
+
+
+def dataset(task: str):
+    path = Path("data") / task
+    if path.exists():
+        return load_dataset(path), str(path)
+    from synthetic import make_dataset
+
+    return make_dataset(episodes=8, T=5, seed=0), "synthetic"
+
+
+def load(task: str, method: str, ckpt: Path, specs):
+    p = ckpt / f"{method}.pt"
+    if p.exists():
+        return load_checkpoint(p, task=task, method=method)[0]
+    torch.manual_seed(0)
+    return build_module(method, specs, model_config(task)).eval()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="fetch_tool")
+    ap.add_argument("--n", type=int, default=32)
+    ap.add_argument("--episodes", type=int, default=6)
+    ap.add_argument("--ckpt", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    ds, src = dataset(args.task)
+    ckpt = Path(args.ckpt or f"checkpoints/{args.task}")
+    pt = load(args.task, "perspective", ckpt, ds.specs)
+    models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
+    T = ds.T
+    results = {}
+    for mode in ("observe", "observe+PT"):
+        per = {m: [] for m in METHODS}
+        total = []
+        for e in range(args.episodes):
+            lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe") for m in METHODS}
+            for t in range(T):
+                step = {k: v[e, t] for k, v in ds.arrays.items()}
+                t_all = time.perf_counter()
+                for m, live in lives.items():
+                    t0 = time.perf_counter()
+                    live.observe(step)
+                    if mode != "observe":
+                        live.sample_world()
+                        live.predict_human_view(step["human_pose"])
+                    per[m].append(time.perf_counter() - t0)
+                total.append(time.perf_counter() - t_all)
+        results[mode] = (per, total)
+    print(f"data {src}, N={args.n} particles, {args.episodes} episodes x T{T}, 1 thread; median ms per step")
+    print(f"{'mode':12s} " + " ".join(f"{m:>18s}" for m in METHODS) + f" {'all four':>10s} {'p90 all':>8s}")
+    for mode, (per, total) in results.items():
+        row = " ".join(f"{1000 * np.median(per[m][1:]):18.1f}" for m in METHODS)
+        print(f"{mode:12s} {row} {1000 * np.median(total[1:]):10.1f} {1000 * np.percentile(total[1:], 90):8.1f}")
+
+
+if __name__ == "__main__":
+    main()

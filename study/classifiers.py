@@ -1,0 +1,325 @@
+"""Evaluation classifiers c(.): the measuring instrument of SPEC §5.
+
+One small CNN per task and view, trained on freshly rendered, class-balanced images:
+
+- "world": the task-complete image (what the robot-belief measure decodes);
+- "ego": the human's ego image in states where the human can see the hidden thing (the near
+  seat in Fetch-Tool, a low position in Table-Assembly, the front of the boxes in False-Belief),
+  which is what visual and belief perspective-taking decode.
+
+The labels are the task's own (`Truth.label`): the tool on the screen, the bin of d = hole_x −
+table_x, the drill side. States and agent poses are varied widely so that the classifier reads
+the label, not a pose it happened to see. Checkpoints live in `checkpoints/classifiers/` with a
+checksum, the class names and the held-out accuracy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from study.tasks import TASK_NAMES, Task, make_task
+
+VIEWS = ("world", "ego")
+FORMAT_VERSION = 1
+DEFAULT_ROOT = Path("checkpoints/classifiers")
+TARGET_ACCURACY = 0.99  # SPEC §5: the instrument must be at least this accurate on held-out renders
+
+
+# ---- rendering labelled examples ------------------------------------------------------------
+def _fetch_tool(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    from study.tasks.fetch_tool import TOOLS
+
+    # In "ego", either agent may be the one at the near seat: the PT model learns that view
+    # from the robot sitting there, the human camera is what it should predict.
+    swap = bool(rng.random() < 0.5)
+    step = task.reset(int(rng.integers(2**31)), instruction=k, swap_roles=swap, jitter=float(rng.uniform(0, 0.06)))
+    for _ in range(int(rng.integers(3))):
+        action, _query = task.random_action(rng)
+        if view == "ego" and action == "switch_seats":
+            action = "idle"
+        step = task.step(action, "none")
+    assert step.truth.label == k and step.truth.classes[k] == TOOLS[k]
+    if view == "world":
+        return step.images["world"]
+    agent = next(a for a, seat in task.seats.items() if seat == "near")
+    return step.images[agent] if step.truth.visible[agent] else None
+
+
+def _table_pairs() -> dict[int, list[tuple[int, float]]]:
+    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
+    from study.tasks.table_assembly import BIN_CLASSES, GRID, HOLE_VALUES, TABLE_LIMIT, d_bin
+
+    n = int(round(TABLE_LIMIT / GRID))
+    pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
+    for h, hx in enumerate(HOLE_VALUES):
+        for tx in np.round(np.arange(-n, n + 1) * GRID, 4):
+            pairs[BIN_CLASSES.index(d_bin(round(float(hx) - float(tx), 4)))].append((h, float(tx)))
+    return pairs
+
+
+_TABLE_PAIRS: dict[int, list[tuple[int, float]]] = {}
+
+
+def _table_assembly(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    from study.tasks.table_assembly import AGENT_X_RANGE, AGENT_Z_RANGE
+
+    if not _TABLE_PAIRS:
+        _TABLE_PAIRS.update(_table_pairs())
+    hole, table_x = _TABLE_PAIRS[k][int(rng.integers(len(_TABLE_PAIRS[k])))]
+    robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
+    # Ego: low seats, where the human may see under the table; visibility is then measured.
+    z_hi = 0.8 if view == "ego" else AGENT_Z_RANGE[1]
+    human = (rng.uniform(*AGENT_X_RANGE), rng.uniform(AGENT_Z_RANGE[0], z_hi))
+    step = task.reset(int(rng.integers(2**31)), hole=hole, table_x=table_x, robot=robot, human=human)
+    if rng.random() < 0.2:  # a pushed-down (assembled) table where d = 0 allows it
+        step = task.step("push_down", "none")
+    assert step.truth.label == k
+    if view == "world":
+        return step.images["world"]
+    return step.images["human"] if step.truth.visible["human"] else None
+
+
+def _false_belief(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    drill_box = ("red", "green")[int(rng.integers(2))]
+    red_side = k if drill_box == "red" else 1 - k
+    robot_pose = ("front", "behind")[int(rng.integers(2))]
+    if view == "ego":
+        human = "front"
+    else:
+        human = ("front", "behind", "away")[int(rng.integers(3))]
+    step = task.reset(int(rng.integers(2**31)), drill_box=drill_box, red_side=red_side, robot_pose=robot_pose,
+                      human_schedule=(human,) * task.T)
+    assert step.truth.label == k
+    if view == "world":
+        return step.images["world"]
+    return step.images["human"] if step.truth.visible["human"] else None
+
+
+_SAMPLERS: dict[str, Callable[[Task, str, int, np.random.Generator], np.ndarray | None]] = {
+    "fetch_tool": _fetch_tool,
+    "table_assembly": _table_assembly,
+    "false_belief": _false_belief,
+}
+
+
+def check_task_view(task_name: str, view: str) -> None:
+    """ValueError naming the valid choices for an unknown task or view."""
+    if task_name not in TASK_NAMES:
+        raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASK_NAMES)}")
+    if view not in VIEWS:
+        raise ValueError(f"unknown view {view!r}; expected one of {list(VIEWS)}")
+
+
+def render_example(task: Task, view: str, k: int, rng: np.random.Generator, max_tries: int = 50) -> np.ndarray:
+    """One 64x64 RGB image of class `k` of `task` in `view` (a fresh random state and poses)."""
+    check_task_view(task.name, view)
+    for _ in range(max_tries):
+        img = _SAMPLERS[task.name](task, view, k, rng)
+        if img is not None:
+            return img
+    raise RuntimeError(f"{task.name}/{view}: no state of class {k} with the hidden thing visible in {max_tries} tries")
+
+
+def render_set(task_name: str, view: str, n_per_class: int, seed: int,
+               task: Task | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A class-balanced render set: images (N, 64, 64, 3) uint8 and labels (N,) int64."""
+    check_task_view(task_name, view)
+    own = task is None
+    task = task or make_task(task_name)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, TASK_NAMES.index(task_name), VIEWS.index(view)]))
+    images, labels = [], []
+    try:
+        for _ in range(n_per_class):
+            for k in range(len(task.label_classes)):
+                images.append(render_example(task, view, k, rng))
+                labels.append(k)
+    finally:
+        if own:
+            task.close()
+    return np.stack(images), np.asarray(labels, dtype=np.int64)
+
+
+# ---- the network ----------------------------------------------------------------------------
+class SmallCNN(nn.Module):
+    """Four stride-2 convolutions (64² → 4²), global average pooling, a linear head."""
+
+    def __init__(self, n_classes: int, width: int = 16) -> None:
+        super().__init__()
+        w = width
+        layers: list[nn.Module] = []
+        for c_in, c_out in ((3, w), (w, 2 * w), (2 * w, 4 * w), (4 * w, 4 * w)):
+            layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1), nn.BatchNorm2d(c_out), nn.ReLU()]
+        self.features = nn.Sequential(*layers)
+        # Keep the 4x4 layout (not only the mean): positions matter for Table-Assembly's d.
+        self.head = nn.Sequential(nn.Flatten(), nn.Linear(4 * w * 16, 64), nn.ReLU(), nn.Linear(64, n_classes))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+
+def to_input(images: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """uint8 (N, H, W, 3) or float in [0, 1] → float (N, 3, H, W) centred on 0."""
+    x = torch.as_tensor(np.asarray(images)) if not isinstance(images, torch.Tensor) else images
+    if x.dtype == torch.uint8:
+        x = x.float() / 255.0
+    if x.ndim == 3:
+        x = x[None]
+    if x.shape[-1] == 3:
+        x = x.permute(0, 3, 1, 2)
+    return x.float() - 0.5
+
+
+@dataclass
+class Classifier:
+    """A trained c(.) for one task and view, with what it was trained on and how well it does."""
+
+    task: str
+    view: str
+    classes: list[str]
+    model: SmallCNN
+    accuracy: float  # held-out accuracy on fresh renders
+    n_train: int
+    n_test: int
+    seed: int
+
+    @torch.no_grad()
+    def predict(self, images: np.ndarray | torch.Tensor, batch: int = 256) -> np.ndarray:
+        """Class indices for images (N, 64, 64, 3) uint8, or float in [0, 1] as decoders emit."""
+        self.model.eval()
+        x = to_input(images)
+        return np.concatenate([self.model(x[i:i + batch]).argmax(1).numpy() for i in range(0, len(x), batch)])
+
+    def save(self, path: str | Path) -> Path:
+        """Write the checkpoint (weights, class names, accuracy, SHA-256 of the weights)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
+        torch.save({"format": FORMAT_VERSION, "task": self.task, "view": self.view, "classes": self.classes,
+                    "accuracy": self.accuracy, "n_train": self.n_train, "n_test": self.n_test, "seed": self.seed,
+                    "state_dict": state, "checksum": state_checksum(state)}, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Classifier:
+        """Read a checkpoint; ValueError if it is corrupt or of another format."""
+        ck = torch.load(Path(path), map_location="cpu", weights_only=True)
+        if ck.get("format") != FORMAT_VERSION:
+            raise ValueError(f"{path}: classifier format {ck.get('format')!r}, expected {FORMAT_VERSION}; retrain it")
+        if state_checksum(ck["state_dict"]) != ck["checksum"]:
+            raise ValueError(f"{path}: checksum mismatch (corrupt file); delete it and retrain")
+        model = SmallCNN(len(ck["classes"]))
+        model.load_state_dict(ck["state_dict"])
+        model.eval()
+        return cls(ck["task"], ck["view"], list(ck["classes"]), model, float(ck["accuracy"]), int(ck["n_train"]),
+                   int(ck["n_test"]), int(ck["seed"]))
+
+
+def state_checksum(state: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over the parameter names and raw bytes, in key order."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        buf = io.BytesIO()
+        np.save(buf, state[name].detach().cpu().numpy(), allow_pickle=False)
+        h.update(name.encode())
+        h.update(buf.getvalue())
+    return h.hexdigest()
+
+
+# ---- training -------------------------------------------------------------------------------
+@dataclass
+class TrainConfig:
+    """Sizes of one classifier's training run (defaults: the checkpointed instrument)."""
+
+    n_train_per_class: int = 200  #: training renders per class
+    n_test_per_class: int = 50  #: held-out renders per class (a different seed stream)
+    epochs: int = 12  #: passes over the training renders
+    batch: int = 64  #: minibatch size
+    lr: float = 2e-3  #: Adam learning rate
+    shift: int = 2  #: random translation in pixels (augmentation), 0 to disable
+
+
+def _augment(x: torch.Tensor, shift: int, gen: torch.Generator) -> torch.Tensor:
+    # Small translations: decoded samples are not pixel-aligned with the renders.
+    if shift <= 0:
+        return x
+    dx, dy = (int(v) for v in torch.randint(-shift, shift + 1, (2,), generator=gen))
+    return torch.roll(x, shifts=(dy, dx), dims=(2, 3))
+
+
+def evaluate_accuracy(clf: Classifier, images: np.ndarray, labels: np.ndarray) -> float:
+    """Share of `images` that `clf` labels correctly."""
+    return float((clf.predict(images) == labels).mean())
+
+
+def train_classifier(task_name: str, view: str, seed: int = 0, config: TrainConfig | None = None,
+                     log: Callable[[str], None] | None = None) -> Classifier:
+    """Render train and held-out sets, fit a SmallCNN, and report held-out accuracy in the result."""
+    cfg = config or TrainConfig()
+    task = make_task(task_name)
+    try:
+        x_tr, y_tr = render_set(task_name, view, cfg.n_train_per_class, seed, task)
+        x_te, y_te = render_set(task_name, view, cfg.n_test_per_class, seed + 10_000, task)
+        classes = list(task.label_classes)
+    finally:
+        task.close()
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    model = SmallCNN(len(classes))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    steps = cfg.epochs * int(np.ceil(len(x_tr) / cfg.batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps)
+    x_all, y_all = to_input(x_tr), torch.as_tensor(y_tr)
+    for epoch in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(len(x_all), generator=gen)
+        total = 0.0
+        for i in range(0, len(perm), cfg.batch):
+            idx = perm[i:i + cfg.batch]
+            loss = nn.functional.cross_entropy(model(_augment(x_all[idx], cfg.shift, gen)), y_all[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * len(idx)
+        if log:
+            log(f"{task_name}/{view} epoch {epoch + 1}/{cfg.epochs} loss {total / len(x_all):.4f}")
+    clf = Classifier(task_name, view, classes, model.eval(), 0.0, len(x_tr), len(x_te), seed)
+    clf.accuracy = evaluate_accuracy(clf, x_te, y_te)
+    return clf
+
+
+def checkpoint_path(task_name: str, view: str, root: str | Path = DEFAULT_ROOT) -> Path:
+    """Where the classifier of `task_name`/`view` is stored: `<root>/<task>_<view>.pt`."""
+    check_task_view(task_name, view)
+    return Path(root) / f"{task_name}_{view}.pt"
+
+
+def load_or_train_classifier(task_name: str, view: str, root: str | Path = DEFAULT_ROOT, seed: int = 0,
+                             config: TrainConfig | None = None,
+                             log: Callable[[str], None] | None = None) -> Classifier:
+    """The stored classifier if it is intact and matches the task's classes; else train and save one."""
+    path = checkpoint_path(task_name, view, root)
+    if path.exists():
+        try:
+            clf = Classifier.load(path)
+        except (ValueError, RuntimeError, KeyError, OSError) as err:
+            if log:
+                log(f"{path}: {err}; retraining")
+        else:
+            from study.tasks import task_class
+
+            if clf.task == task_name and clf.view == view and clf.classes == list(task_class(task_name).label_classes):
+                return clf
+            if log:
+                log(f"{path}: classes differ from the task's; retraining")
+    clf = train_classifier(task_name, view, seed=seed, config=config, log=log)
+    clf.save(path)
+    return clf

@@ -1,0 +1,407 @@
+"""The Rerun side of a study session: one `.rrd` per participant, its layout and its blueprint.
+
+This is the only module of the project that imports rerun (SPEC §2). The layout (SPEC §6,
+documented in docs/RECORDING.md) puts every entity under its task, because the tasks have
+different worlds and belief classes and a participant does several tasks in one recording:
+
+    /<task>/world/geoms/<geom>            Boxes3D / Capsules3D / Cylinders3D / Ellipsoids3D + Transform3D
+    /<task>/world/cameras/<cam>           Transform3D + Pinhole; the frame beneath as  .../image
+    /<task>/cameras/<cam>                 Image (robot, human, world)
+    /<task>/dialog                        TextLog: query, answer, response time
+    /<task>/truth/classes                 TextDocument (static): the belief classes, bar index -> name
+    /<task>/truth/<measure>               BarChart (measure: robot_belief, human_belief)
+    /<task>/methods/<method>/<measure>    BarChart
+    /<task>/methods/<method>/human_view   Image: a mosaic of sampled human views
+    /<task>/metrics/kl/<measure>/<method> Scalars
+
+Timelines: `step` (sequence, one global counter over the whole session) and `session_time`
+(duration). `log_time` and `log_tick` are off and the recording id derives from study and
+participant, so the same session gives the same entity data.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from study.errors import UserError
+
+APPLICATION_ID = "leapt_study"
+MEASURES = ("robot_belief", "human_belief")
+CAMERA_NAMES = ("robot", "human", "world")
+TIMELINE_STEP, TIMELINE_TIME = "step", "session_time"
+MAX_VIEWS = 8  # views per mosaic: 8 x 64x64x3 per method and step keeps files small
+TRUTH_COLOUR = (150, 150, 150)
+METHOD_COLOURS = {  # fixed per method so every plot and chart agrees
+    "leapt_transformer": (230, 85, 13),
+    "leapt_gru": (253, 174, 107),
+    "baseline_s": (49, 130, 189),
+    "baseline_d": (158, 202, 225),
+}
+_PALETTE = ((117, 107, 177), (49, 163, 84), (222, 45, 38), (99, 99, 99))
+_POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
+
+
+class RecordingError(UserError):
+    """A recording file is torn, unreadable, or the rerun CLI is missing."""
+
+
+def method_colour(method: str, index: int = 0) -> tuple[int, int, int]:
+    """The colour of `method` in every chart (a palette colour for methods not in the paper)."""
+    return METHOD_COLOURS.get(method, _PALETTE[index % len(_PALETTE)])
+
+
+def recording_id(study: str, participant: str) -> str:
+    """A recording id fixed by study and participant (a fresh random id would change the file)."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"leapt-study/{study}/{participant}"))
+
+
+def dialog_entry(query_text: str, answer_label: str, response_time_s: float | None) -> dict:
+    """The `dialog` argument of :meth:`SessionRecording.log_step` (texts as the person saw them)."""
+    return {"query": query_text, "answer": answer_label, "response_time_s": response_time_s}
+
+
+def mosaic(views: np.ndarray, max_views: int = MAX_VIEWS) -> np.ndarray:
+    """Tile up to `max_views` images [N,H,W,3] into one grid image (rows of up to 4)."""
+    views = np.asarray(views)
+    if views.ndim != 4 or views.shape[-1] != 3 or len(views) == 0:
+        raise ValueError(f"human views must be an array [N,H,W,3] with N >= 1, got shape {views.shape}")
+    views = views[:max_views]
+    n, h, w, _ = views.shape
+    cols = min(4, n)
+    rows = math.ceil(n / cols)
+    out = np.zeros((rows * h, cols * w, 3), dtype=np.uint8)
+    for i, v in enumerate(views):
+        r, c = divmod(i, cols)
+        out[r * h:(r + 1) * h, c * w:(c + 1) * w] = v
+    return out
+
+
+def _shape(geom: Mapping[str, Any]) -> Any:
+    """The Rerun archetype of one snapshot geom, in the geom's own frame."""
+    size, colour = np.asarray(geom["size"], float), np.round(np.asarray(geom["rgba"]) * 255).astype(np.uint8)
+    kind = geom["type"]
+    if kind == "box":
+        return rr.Boxes3D(half_sizes=[size[:3]], colors=[colour], fill_mode="solid")
+    if kind == "sphere":
+        return rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[colour], fill_mode="solid")
+    if kind == "ellipsoid":
+        return rr.Ellipsoids3D(half_sizes=[size[:3]], colors=[colour], fill_mode="solid")
+    if kind == "capsule":  # MuJoCo: radius, half-length along local z; Rerun: starts at the translation
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                             colors=[colour], fill_mode="solid")
+    if kind == "cylinder":  # MuJoCo: radius, half-height along local z; Rerun: centred on z
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[colour], fill_mode="solid")
+    raise ValueError(f"geom {geom['name']!r}: type {kind!r} has no Rerun shape")
+
+
+def _pose_key(pos: np.ndarray, quat: np.ndarray) -> tuple:
+    return tuple(np.round(np.concatenate([pos, quat]), _POSE_DECIMALS).tolist())
+
+
+def _property_values(value: Any) -> Any:
+    """A value AnyValues can store: numbers, strings, bools and flat lists of them."""
+    if isinstance(value, (str, bool, int, float)):
+        return value
+    if isinstance(value, (list, tuple)) and all(isinstance(v, (str, bool, int, float)) for v in value):
+        return list(value)
+    return str(value)
+
+
+class SessionRecording:
+    """One participant's recording, written to `path` while the session runs.
+
+    `properties` must hold ``study`` and ``participant``; the rest (protocol checksum, code
+    version, seeds ...) is stored as recording properties. A value that is a dict becomes its own
+    property (e.g. ``seeds``). `methods` and `tasks` shape the default blueprint sent with the file.
+    `clock` gives session time in seconds when :meth:`log_step` is not told it.
+    """
+
+    def __init__(self, path: str | Path, properties: Mapping[str, Any], methods: Sequence[str],
+                 tasks: Sequence[str], *, max_views: int = MAX_VIEWS,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        missing = [k for k in ("study", "participant") if k not in properties]
+        if missing:
+            raise UserError(f"recording properties lack {missing}; pass study and participant")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.methods, self.tasks = list(methods), list(tasks)
+        self.max_views = max_views
+        self._clock, self._t0 = clock, clock()
+        study, participant = str(properties["study"]), str(properties["participant"])
+        # A dedicated stream (not the global one) so several recordings can live in one process.
+        # send_properties=False: the automatic properties hold the wall-clock start time.
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(study, participant),
+                                      send_properties=False)
+        self.rec.set_log_time_enabled(False)
+        self.rec.set_log_tick_enabled(False)
+        self.rec.save(self.path, default_blueprint=default_blueprint(self.methods, self.tasks))
+        self.rec.send_recording_name(f"{study} / {participant}")
+        session = {k: _property_values(v) for k, v in properties.items() if not isinstance(v, Mapping)}
+        session.update(methods=self.methods, tasks=self.tasks)
+        self.rec.send_property("session", rr.AnyValues(**session))
+        for key, value in properties.items():
+            if isinstance(value, Mapping):
+                self.rec.send_property(key, rr.AnyValues(**{str(k): _property_values(v) for k, v in value.items()}))
+        self.global_step = 0
+        self._task_static: set[str] = set()
+        self._shape_keys: dict[str, tuple] = {}  # entity -> shape last logged (dynamic geoms)
+        self._pose_keys: dict[str, tuple] = {}  # entity -> pose last logged
+        self._closed = False
+
+    # ---- per task, once ---------------------------------------------------------------------
+    def _log_task_static(self, task: str, classes: Sequence[str], snapshot: Mapping[str, Any]) -> None:
+        p, rec = f"/{task}", self.rec
+        rec.log(f"{p}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rows = "\n".join(f"| {i} | {c} |" for i, c in enumerate(classes))
+        rec.log(f"{p}/truth/classes", rr.TextDocument(f"| bar | class |\n| --- | --- |\n{rows}",
+                                                      media_type="text/markdown"), static=True)
+        for measure in MEASURES:
+            rec.log(f"{p}/truth/{measure}", rr.BarChart.from_fields(color=TRUTH_COLOUR), static=True)
+        for i, m in enumerate(self.methods):
+            colour = method_colour(m, i)
+            for measure in MEASURES:
+                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart.from_fields(color=colour), static=True)
+                rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.SeriesLines(names=[m], colors=[colour]), static=True)
+        for cam, c in snapshot["cameras"].items():
+            w, h = c["resolution"]
+            # A pinhole cannot be orthographic; such a camera (table_assembly's world view) gets a
+            # nominal 40 degree frustum so that it still shows where it is and what it looks at.
+            fov = math.radians(40.0 if c["orthographic"] else c["fovy"])
+            rec.log(f"{p}/world/cameras/{cam}", rr.Pinhole(fov_y=fov, aspect_ratio=w / h, resolution=[w, h],
+                                                           camera_xyz=rr.ViewCoordinates.RUB,
+                                                           image_plane_distance=0.15), static=True)
+        self._task_static.add(task)
+
+    # ---- per step -----------------------------------------------------------------------------
+    def _log_world(self, task: str, snapshot: Mapping[str, Any]) -> None:
+        p, rec = f"/{task}/world", self.rec
+        seen = set()
+        for g in snapshot["geoms"]:
+            ent = f"{p}/geoms/{g['name']}"
+            seen.add(ent)
+            pose = _pose_key(g["pos"], g["quat"])
+            if g["static"]:  # on the world body: cannot move, logged once
+                if ent not in self._pose_keys:
+                    rec.log(ent, _shape(g), rr.Transform3D(translation=g["pos"], quaternion=g["quat"]), static=True)
+                    self._pose_keys[ent] = pose
+                continue
+            shape = (g["type"], tuple(np.round(g["size"], 6)), tuple(np.round(g["rgba"], 4)))
+            if self._shape_keys.get(ent) != shape:
+                rec.log(ent, _shape(g))
+                self._shape_keys[ent] = shape
+            if self._pose_keys.get(ent) != pose:
+                rec.log(ent, rr.Transform3D(translation=g["pos"], quaternion=g["quat"]))
+                self._pose_keys[ent] = pose
+        for ent in [e for e in self._shape_keys if e.startswith(f"{p}/geoms/") and e not in seen]:
+            rec.log(ent, rr.Clear(recursive=False))  # parked below the floor: gone from the scene
+            del self._shape_keys[ent], self._pose_keys[ent]
+        for cam, c in snapshot["cameras"].items():
+            ent = f"{p}/cameras/{cam}"
+            pose = _pose_key(c["pos"], c["quat"])
+            if self._pose_keys.get(ent) != pose:
+                rec.log(ent, rr.Transform3D(translation=c["pos"], quaternion=c["quat"]))
+                self._pose_keys[ent] = pose
+
+    def log_step(self, task_name: str, episode: int, step: Any, snapshot: Mapping[str, Any],
+                 methods: Mapping[str, Mapping[str, Any]], kl: Mapping[str, Mapping[str, float]],
+                 dialog: Mapping[str, Any] | None, *, session_time: float | None = None) -> int:
+        """Log one task step at the next global `step`; returns that step number.
+
+        `step` is a `study.tasks.Step`, `snapshot` its :func:`study.tasks.snapshot.scene_snapshot`.
+        ``methods[m]`` holds ``robot_belief``, ``human_belief`` (arrays over the task's classes)
+        and ``human_views`` ([N,64,64,3] or None). ``kl[measure][m]`` is the method's KL at this
+        step (missing entries are not logged). `dialog` (see :func:`dialog_entry`) is logged to
+        ``/<task>/dialog`` when given. `session_time` (s) defaults to the recording's clock.
+        """
+        if self._closed:
+            raise RecordingError(f"{self.path}: recording is closed; open a new SessionRecording")
+        rec, p, n = self.rec, f"/{task_name}", self.global_step
+        t = self._clock() - self._t0 if session_time is None else float(session_time)
+        rec.set_time(TIMELINE_STEP, sequence=n)
+        rec.set_time(TIMELINE_TIME, duration=t)
+        truth = step.truth
+        if task_name not in self._task_static:
+            self._log_task_static(task_name, truth.classes, snapshot)
+        self._log_world(task_name, snapshot)
+        for cam in CAMERA_NAMES:
+            image = rr.Image(step.images[cam])
+            rec.log(f"{p}/cameras/{cam}", image)
+            rec.log(f"{p}/world/cameras/{cam}/image", image)
+        if step.t == 0:
+            rec.log(f"{p}/dialog", rr.TextLog(f"episode {episode} begins", level="DEBUG"))
+        if dialog is not None:
+            rt = dialog.get("response_time_s")
+            rt_text = "" if rt is None else f" ({float(rt):.2f} s)"
+            text = (f"ep {episode} t {step.t}: robot asks {dialog.get('query', step.query)!r}; "
+                    f"human answers {dialog.get('answer', step.message)!r}{rt_text}")
+            rec.log(f"{p}/dialog", rr.TextLog(text, level="INFO"))
+        rec.log(f"{p}/truth/robot_belief", rr.BarChart(np.asarray(truth.robot_belief, np.float64)))
+        rec.log(f"{p}/truth/human_belief", rr.BarChart(np.asarray(truth.human_belief, np.float64)))
+        for m, out in methods.items():
+            for measure in MEASURES:
+                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64)))
+            views = out.get("human_views")
+            if views is not None:
+                rec.log(f"{p}/methods/{m}/human_view", rr.Image(mosaic(views, self.max_views)))
+        for measure, per_method in kl.items():
+            for m, value in per_method.items():
+                rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.Scalars(float(value)))
+        self.global_step += 1
+        return n
+
+    def flush(self) -> None:
+        """Push everything logged so far into the file (it also flushes by itself every ~200 ms)."""
+        self.rec.flush()
+
+    def close(self) -> None:
+        """Flush, write the footer and close the file; safe to call twice."""
+        if not self._closed:
+            self.rec.flush()
+            self.rec.disconnect()
+            self._closed = True
+
+    def __enter__(self) -> SessionRecording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ---- blueprint ----------------------------------------------------------------------------------
+def _task_layout(task: str, methods: Sequence[str]) -> rrb.Container:
+    p = f"/{task}"
+    cams = rrb.Horizontal(
+        rrb.Spatial2DView(origin=f"{p}/cameras/robot", name="robot sees"),
+        rrb.Spatial2DView(origin=f"{p}/cameras/human", name="human sees"),
+        rrb.Spatial2DView(origin=f"{p}/cameras/world", name="world view"),
+        rrb.Spatial3DView(origin=f"{p}/world", name="3D world"),
+        column_shares=[1, 1, 1, 1.6],
+    )
+    # Rows: robot belief, human belief. Columns: the truth, then each method.
+    charts = [rrb.BarChartView(origin=f"{p}/truth/{measure}", name=f"truth · {measure}") for measure in MEASURES[:1]]
+    charts += [rrb.BarChartView(origin=f"{p}/methods/{m}/{MEASURES[0]}", name=f"{m} · robot") for m in methods]
+    charts += [rrb.BarChartView(origin=f"{p}/truth/{MEASURES[1]}", name="truth · human_belief")]
+    charts += [rrb.BarChartView(origin=f"{p}/methods/{m}/{MEASURES[1]}", name=f"{m} · human") for m in methods]
+    beliefs = rrb.Grid(*charts, grid_columns=1 + len(methods), name="beliefs")
+    views = rrb.Horizontal(
+        *[rrb.Spatial2DView(origin=f"{p}/methods/{m}/human_view", name=f"{m}: sampled human views") for m in methods],
+        name="sampled human views",
+    )
+    bottom = rrb.Horizontal(
+        rrb.TimeSeriesView(origin=f"{p}/metrics/kl/robot_belief", name="KL robot belief"),
+        rrb.TimeSeriesView(origin=f"{p}/metrics/kl/human_belief", name="KL human belief"),
+        rrb.TextLogView(origin=f"{p}/dialog", name="dialogue"),
+        rrb.TextDocumentView(origin=f"{p}/truth/classes", name="classes"),
+        column_shares=[2, 2, 2, 1],
+    )
+    return rrb.Vertical(cams, beliefs, views, bottom, row_shares=[1.3, 1.6, 0.9, 1.1], name=task)
+
+
+def default_blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Blueprint:
+    """The layout a recording opens with: one tab per task; in each, what the robot, the human and
+    the world camera see and the 3D scene; the true beliefs beside each method's; each method's
+    sampled human views; the KL time series and the dialogue."""
+    if not tasks:
+        raise ValueError("default_blueprint needs at least one task")
+    return rrb.Blueprint(
+        rrb.Tabs(*[_task_layout(t, methods) for t in tasks], active_tab=0),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE_STEP),
+        auto_views=False,
+    )
+
+
+# ---- the rerun CLI and reading back --------------------------------------------------------------
+def rerun_executable() -> str:
+    """The `rerun` CLI shipped with rerun-sdk in this environment (falls back to PATH)."""
+    beside = Path(sys.executable).parent / "rerun"
+    found = str(beside) if beside.exists() else shutil.which("rerun")
+    if found is None:
+        raise RecordingError("the rerun CLI is not installed; run `pip install rerun-sdk[catalog]==0.41.*`")
+    return found
+
+
+def _run_cli(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}  # no telemetry from tests and sessions
+    return subprocess.run([rerun_executable(), *args], capture_output=True, text=True, env=env, check=False)
+
+
+def _last_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else "no output"
+
+
+def verify_recording(path: str | Path, *, check_footers: bool = True) -> None:
+    """Run `rerun rrd verify` on `path`; raise :class:`RecordingError` if it fails."""
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f"{path}: no such recording")
+    out = _run_cli("rrd", "verify", f"--check-footers={str(check_footers).lower()}", str(path))
+    if out.returncode != 0:
+        raise RecordingError(f"{path}: rerun rrd verify failed: {_last_line(out.stderr + out.stdout)}")
+
+
+def repair_recording(path: str | Path) -> Path:
+    """Rewrite a torn recording (a killed writer leaves no footer) with `rerun rrd optimize`.
+
+    The repaired file replaces `path` atomically only once it verifies; returns `path`.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f"{path}: no such recording")
+    tmp = path.with_name(path.name + ".repair.rrd")
+    out = _run_cli("rrd", "optimize", str(path), "-o", str(tmp))
+    if out.returncode != 0 or not tmp.exists():
+        tmp.unlink(missing_ok=True)
+        raise RecordingError(f"{path}: rerun rrd optimize could not repair it: {_last_line(out.stderr + out.stdout)}")
+    try:
+        verify_recording(tmp)
+    except RecordingError:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+    return path
+
+
+def _recording_chunks(path: str | Path) -> list:
+    from rerun.chunk import RrdReader  # needs rerun-sdk[catalog]
+
+    return RrdReader(str(path)).stream().to_chunks()
+
+
+def read_entities(path: str | Path) -> dict[str, set[int]]:
+    """Entity path -> the `step` values it has data at. Static-only entities map to an empty set."""
+    found: dict[str, set[int]] = {}
+    for chunk in _recording_chunks(path):
+        steps = found.setdefault(chunk.entity_path, set())
+        if not chunk.is_static and TIMELINE_STEP in chunk.timeline_names:
+            steps.update(int(s) for s in chunk.to_record_batch().column(TIMELINE_STEP).to_pylist())
+    return found
+
+
+def read_rows(path: str | Path) -> dict[str, list[tuple]]:
+    """Entity path -> its rows as sorted, comparable tuples (row ids left out, which are random).
+
+    Chunk boundaries depend on when the batcher flushed, so rows are compared, not chunks.
+    """
+    rows: dict[str, list[tuple]] = {}
+    for chunk in _recording_chunks(path):
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if "RowId" not in n]
+        for row in batch.select(names).to_pylist():
+            rows.setdefault(chunk.entity_path, []).append(tuple(sorted((k, repr(v)) for k, v in row.items() if v is not None)))
+    return {k: sorted(v) for k, v in rows.items()}

@@ -1,0 +1,187 @@
+"""The Rerun recording of a session: layout at every step, verify, determinism, repair after SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study.recording import (
+    MEASURES,
+    RecordingError,
+    SessionRecording,
+    default_blueprint,
+    dialog_entry,
+    mosaic,
+    read_entities,
+    read_rows,
+    repair_recording,
+    verify_recording,
+)
+from study.tasks import make_task
+from study.tasks.snapshot import scene_snapshot
+
+METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+TASKS = ("fetch_tool", "table_assembly")
+STEPS = 3  # per episode: the reset step and two robot queries
+PROPS = {"study": "test", "participant": "P01", "protocol_checksum": "sha256:0", "code_version": "0.1.0",
+         "seeds": {"participant": 7, "fetch_tool": 0, "table_assembly": 1}}
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write_session(path: Path, seed: int = 0, forever: bool = False) -> dict[str, list[int]]:
+    """A short fake session: real task steps, Dirichlet beliefs for every method.
+
+    Returns, per task, the global steps it occupied. With `forever`, loops (for the kill test).
+    """
+    rng = np.random.default_rng(seed)
+    occupied: dict[str, list[int]] = {}
+    clock = 0.0
+    with SessionRecording(path, PROPS, METHODS, TASKS) as rec:
+        while True:
+            for name in TASKS:
+                task = make_task(name)
+                step = task.reset(seed=seed)
+                for k in range(STEPS):
+                    dialog = None
+                    if k > 0:
+                        query = task.vocab.queries[1 + (k - 1) % (len(task.vocab.queries) - 1)]
+                        step = task.step("idle", query)
+                        dialog = dialog_entry(task.vocab.query_text[query], task.vocab.answer_label[step.message],
+                                              float(rng.uniform(0.5, 3.0)))
+                    n = len(step.truth.classes)
+                    methods = {m: {"robot_belief": rng.dirichlet(np.ones(n)), "human_belief": rng.dirichlet(np.ones(n)),
+                                   "human_views": rng.integers(0, 256, (5, 64, 64, 3), dtype=np.uint8)}
+                               for m in METHODS}
+                    kl = {ms: {m: float(rng.gamma(1.0)) for m in METHODS} for ms in MEASURES}
+                    clock += float(rng.uniform(0.5, 3.0))
+                    g = rec.log_step(name, 0, step, scene_snapshot(task), methods, kl, dialog, session_time=clock)
+                    occupied.setdefault(name, []).append(g)
+                task.close()
+            if not forever:
+                return occupied
+            rec.flush()
+            Path(str(path) + ".ready").touch()  # tells the killer that data reached the file
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, list[int]]]:
+    path = tmp_path_factory.mktemp("rec") / "test" / "P01.rrd"
+    return path, write_session(path)
+
+
+def per_step_entities(task: str) -> list[str]:
+    p = f"/{task}"
+    ents = [f"{p}/cameras/{c}" for c in ("robot", "human", "world")]
+    ents += [f"{p}/world/cameras/{c}/image" for c in ("robot", "human", "world")]
+    ents += [f"{p}/truth/{ms}" for ms in MEASURES]
+    for m in METHODS:
+        ents += [f"{p}/methods/{m}/{ms}" for ms in MEASURES] + [f"{p}/methods/{m}/human_view"]
+        ents += [f"{p}/metrics/kl/{ms}/{m}" for ms in MEASURES]
+    return ents
+
+
+def test_recording_verifies(session):
+    path, _ = session
+    verify_recording(path)  # raises on failure, footer checked
+
+
+def test_every_entity_at_every_step(session):
+    path, occupied = session
+    found = read_entities(path)
+    for task, steps in occupied.items():
+        assert len(steps) == STEPS
+        for ent in per_step_entities(task):
+            assert ent in found, f"{ent} missing"
+            assert found[ent] == set(steps), f"{ent}: steps {sorted(found[ent])}, expected {steps}"
+        assert found[f"/{task}/dialog"] == set(steps)  # episode start, then one line per query
+        assert f"/{task}/truth/classes" in found
+        for cam in ("robot", "human", "world"):
+            assert f"/{task}/world/cameras/{cam}" in found  # pinhole (static) + transform
+        geoms = [e for e in found if e.startswith(f"/{task}/world/geoms/")]
+        assert f"/{task}/world/geoms/robot_head" in geoms and f"/{task}/world/geoms/human_torso" in geoms
+        assert not any("floor" in g for g in geoms)
+    # tasks do not share steps: one global counter
+    assert set(occupied["fetch_tool"]).isdisjoint(occupied["table_assembly"])
+
+
+def test_same_session_same_entity_data(session, tmp_path):
+    path, _ = session
+    again = tmp_path / "again.rrd"
+    write_session(again)
+    a, b = read_rows(path), read_rows(again)
+    assert a.keys() == b.keys()
+    for ent in a:
+        assert a[ent] == b[ent], f"{ent} differs between two runs of the same session"
+    other = tmp_path / "other.rrd"
+    write_session(other, seed=1)
+    assert read_rows(other) != a  # the comparison can tell sessions apart
+
+
+def test_killed_writer_is_repaired(tmp_path):
+    path = tmp_path / "killed.rrd"
+    code = textwrap.dedent(f"""
+        import sys; sys.path.insert(0, {str(REPO / 'tests')!r})
+        from pathlib import Path
+        from test_recording import write_session
+        write_session(Path({str(path)!r}), forever=True)
+    """)
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, env=env)
+    try:
+        ready = Path(str(path) + ".ready")
+        deadline = time.monotonic() + 60
+        while not ready.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert ready.exists(), "writer never reached the file"
+        time.sleep(0.3)  # let it be mid-write
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    with pytest.raises(RecordingError):
+        verify_recording(path)  # no footer
+    repair_recording(path)
+    verify_recording(path)
+    found = read_entities(path)
+    assert found["/fetch_tool/truth/robot_belief"]  # data logged before the kill survived
+
+
+def test_repair_missing_file_is_one_sentence(tmp_path):
+    with pytest.raises(RecordingError, match="no such recording"):
+        repair_recording(tmp_path / "none.rrd")
+
+
+def test_mosaic_and_blueprint():
+    views = np.arange(6 * 4 * 4 * 3, dtype=np.uint8).reshape(6, 4, 4, 3)
+    m = mosaic(views, max_views=5)
+    assert m.shape == (8, 16, 3)
+    assert (m[4:8, 0:4] == views[4]).all() and (m[4:8, 4:] == 0).all()
+    with pytest.raises(ValueError):
+        mosaic(np.zeros((0, 4, 4, 3), np.uint8))
+    default_blueprint(METHODS, TASKS)  # builds
+    with pytest.raises(ValueError):
+        default_blueprint(METHODS, [])
+
+
+def test_snapshot_geometry():
+    task = make_task("fetch_tool")
+    task.reset(seed=0)
+    snap = scene_snapshot(task)
+    names = {g["name"] for g in snap["geoms"]}
+    assert "floor" not in names and "robot_head" in names
+    assert all(g["pos"][2] > -5 for g in snap["geoms"])
+    for g in snap["geoms"]:
+        assert np.isclose(np.linalg.norm(g["quat"]), 1.0)
+    cam = snap["cameras"]["human"]
+    assert cam["resolution"] == (64, 64) and 0 < cam["fovy"] < 180
+    # A MuJoCo camera looks along -z of its frame: the human looks towards the screen (+y).
+    assert (-cam["xmat"][:, 2])[1] > 0
+    task.close()
