@@ -5,8 +5,8 @@
 Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
 human inference) plus ``sample_world`` and ``predict_human_view``. Trained checkpoints are used
-when present (the latency does not depend on the weights). One thread, fp32 (inference is faster
-without autocast at these sizes).
+when present (the latency does not depend on the weights). One thread; the PT mode is timed in
+fp32 and with bf16 autocast.
 """
 
 from __future__ import annotations
@@ -60,11 +60,11 @@ def main() -> None:
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
     T = ds.T
     results = {}
-    for mode in ("observe", "observe+PT"):
+    for mode in ("observe", "observe+PT", "observe+PT bf16"):
         per = {m: [] for m in METHODS}
         total = []
         for e in range(args.episodes):
-            lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe") for m in METHODS}
+            lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe", bf16="bf16" in mode) for m in METHODS}
             for t in range(T):
                 step = {k: v[e, t] for k, v in ds.arrays.items()}
                 t_all = time.perf_counter()
@@ -78,10 +78,10 @@ def main() -> None:
                 total.append(time.perf_counter() - t_all)
         results[mode] = (per, total)
     print(f"data {src}, N={args.n} particles, {args.episodes} episodes x T{T}, 1 thread; median ms per step")
-    print(f"{'mode':12s} " + " ".join(f"{m:>18s}" for m in METHODS) + f" {'all four':>10s} {'p90 all':>8s}")
+    print(f"{'mode':16s} " + " ".join(f"{m:>18s}" for m in METHODS) + f" {'all four':>10s} {'p90 all':>8s}")
     for mode, (per, total) in results.items():
         row = " ".join(f"{1000 * np.median(per[m][1:]):18.1f}" for m in METHODS)
-        print(f"{mode:12s} {row} {1000 * np.median(total[1:]):10.1f} {1000 * np.percentile(total[1:], 90):8.1f}")
+        print(f"{mode:16s} {row} {1000 * np.median(total[1:]):10.1f} {1000 * np.percentile(total[1:], 90):8.1f}")
 
 
 if __name__ == "__main__":

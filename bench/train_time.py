@@ -53,7 +53,7 @@ def main() -> None:
                 tr, va = split_episodes(ds.episodes, pilot.val_fraction, args.seed)
                 epochs = pilot.pt_epochs if m == "perspective" else pilot.epochs
                 t0 = time.perf_counter()
-                res = train(m, ds, tr, va, model_config(args.task), pilot, Path(tmp) / f"{m}.pt", seed=args.seed, progress=False, epochs=epochs)
+                res = train(m, ds, tr, va, model_config(args.task), pilot, Path(tmp) / f"{m}.pt", seed=args.seed, epochs=epochs)
                 wall, steps = time.perf_counter() - t0, res["step"]
             est = wall / steps * steps_for(paper, paper_train, m)
             rows.append((m, steps, wall, est))

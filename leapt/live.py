@@ -27,10 +27,13 @@ def _as_batch(x, n: int = 1) -> Tensor:
 
 
 class LiveBelief:
-    """Causal belief state of one method over an episode (call :meth:`reset` between episodes)."""
+    """Causal belief state of one method over an episode (call :meth:`reset` between episodes).
 
-    def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0, track_human: bool = True):
-        self.model, self.perspective, self.n, self.seed = model.eval(), perspective, n, seed
+    ``n`` particles; ``track_human`` runs belief PT in every step (needs d_chi and the human pose);
+    ``bf16`` autocasts the networks (faster convs on AMX CPUs, slightly different samples)."""
+
+    def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0, track_human: bool = True, bf16: bool = False):
+        self.model, self.perspective, self.n, self.seed, self.bf16 = model.eval(), perspective, n, seed, bf16
         if perspective is not None:
             perspective.eval()
         self.track_human = track_human and perspective is not None
@@ -52,7 +55,7 @@ class LiveBelief:
     def _run(self, fn):
         with torch.random.fork_rng(devices=[]):
             torch.set_rng_state(self._rng)
-            with torch.no_grad():
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
                 out = fn()
             self._rng = torch.get_rng_state()
         return out

@@ -12,7 +12,9 @@ import hashlib
 import math
 import os
 import subprocess
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +22,7 @@ import torch
 from torch import nn
 
 import leapt
-from leapt.data import EpisodeBatches, check_specs, to_batch
+from leapt.data import TRAIN_ROLES, EpisodeBatches, check_specs, to_batch
 from leapt.dataset_io import Dataset
 from leapt.models import METHODS, ModelConfig, build_model
 from leapt.perspective import PerspectiveModel
@@ -103,9 +105,18 @@ def read_checkpoint(path: str | Path, task: str | None = None, method: str | Non
     return ck
 
 
-def load_checkpoint(path: str | Path, task: str | None = None, method: str | None = None) -> tuple[nn.Module, dict]:
-    """Rebuild the module stored at ``path``; returns (module in eval mode, checkpoint dict)."""
+def load_checkpoint(
+    path: str | Path, task: str | None = None, method: str | None = None, specs: list[ModalitySpec] | None = None
+) -> tuple[nn.Module, dict]:
+    """Rebuild the module stored at ``path``; returns (module in eval mode, checkpoint dict).
+    With ``specs`` (the task's modalities now), a checkpoint trained on other modalities fails."""
     ck = read_checkpoint(path, task, method)
+    if specs is not None:
+        want = {s.name: s.to_dict() for s in specs if s.role in TRAIN_ROLES}
+        have = {d["name"]: d for d in ck.get("specs", []) if d.get("role") in TRAIN_ROLES}
+        if want != have:
+            diff = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
+            raise CheckpointError(f"{Path(path)}: trained on other modalities than the task declares now (differ: {diff}); retrain it")
     try:
         specs = [ModalitySpec.from_dict(d) for d in ck["specs"]]
         module = build_module(ck["method"], specs, ModelConfig.from_dict(ck["config"]))
@@ -148,13 +159,15 @@ def train(
     path: str | Path,
     seed: int = 0,
     resume: bool = True,
-    progress: bool = True,
+    progress: Callable | None = None,
     epochs: int | None = None,
 ) -> dict:
     """Train ``method`` (or ``perspective``) on whole-episode batches; checkpoints to ``path``.
 
     Resumes from ``path`` when it holds an unfinished run of the same task, method, config,
-    preset, seed and dataset; returns the final checkpoint's metadata (history included)."""
+    preset, seed and dataset; returns the final checkpoint's metadata (history included).
+    ``progress(total, desc)`` may return a bar with ``update(n)``, ``set_postfix(dict, refresh=)``
+    and ``close()`` (e.g. ``tqdm``; leapt itself imports only torch and numpy)."""
     path = Path(path)
     task = ds.manifest.get("task", "unknown")
     check_specs(ds, ds.specs, f"dataset for {task}")
@@ -184,10 +197,13 @@ def train(
             start, history = old["epoch"], list(old["history"])
             if old.get("finished"):
                 return {k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}
+        else:
+            changed = sorted(k for k, v in meta.items() if old.get(k) != v)
+            print(f"{path}: made with other settings ({', '.join(changed)}); training from scratch", file=sys.stderr)
 
     steps = len(batches) * (epochs - start)
     wall0 = time.perf_counter() - (history[-1].get("wall_s", 0.0) if history else 0.0)
-    bar = _progress(steps, f"{task}/{method}", progress)
+    bar = progress(steps, f"{task}/{method}") if progress else _NoBar()
     step = start * len(batches)
     for epoch in range(start, epochs):
         for batch in batches.epoch():
@@ -214,7 +230,12 @@ def train(
     return {k: v for k, v in ck.items() if k not in ("state_dict", "optimizer")}
 
 
-def _progress(total: int, desc: str, enabled: bool):
-    from tqdm import tqdm
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
 
-    return tqdm(total=total, desc=desc, disable=not enabled, dynamic_ncols=True, leave=True)
+    def set_postfix(self, *args, **kwargs) -> None:
+        pass
+
+    def close(self) -> None:
+        pass

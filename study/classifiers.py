@@ -84,7 +84,8 @@ def _table_assembly(task: Task, view: str, k: int, rng: np.random.Generator) -> 
     assert step.truth.label == k
     if view == "world":
         return step.images["world"]
-    return step.images["human"] if step.truth.visible["human"] else None
+    # d needs both ends: the socket (the task's "can see") and the peg above it.
+    return step.images["human"] if step.truth.visible["human"] and task.sees("human", ("peg",)) else None
 
 
 def _false_belief(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
@@ -195,6 +196,8 @@ class Classifier:
         """Class indices for images (N, 64, 64, 3) uint8, or float in [0, 1] as decoders emit."""
         self.model.eval()
         x = to_input(images)
+        if len(x) == 0:
+            return np.zeros(0, dtype=np.int64)
         return np.concatenate([self.model(x[i:i + batch]).argmax(1).numpy() for i in range(0, len(x), batch)])
 
     def save(self, path: str | Path) -> Path:
@@ -210,7 +213,10 @@ class Classifier:
     @classmethod
     def load(cls, path: str | Path) -> Classifier:
         """Read a checkpoint; ValueError if it is corrupt or of another format."""
-        ck = torch.load(Path(path), map_location="cpu", weights_only=True)
+        try:
+            ck = torch.load(Path(path), map_location="cpu", weights_only=True)
+        except Exception as err:  # torch raises pickle, zip and runtime errors for a bad file
+            raise ValueError(f"{path}: not a classifier checkpoint ({type(err).__name__}); delete it and retrain") from err
         if ck.get("format") != FORMAT_VERSION:
             raise ValueError(f"{path}: classifier format {ck.get('format')!r}, expected {FORMAT_VERSION}; retrain it")
         if state_checksum(ck["state_dict"]) != ck["checksum"]:
@@ -238,12 +244,21 @@ def state_checksum(state: dict[str, torch.Tensor]) -> str:
 class TrainConfig:
     """Sizes of one classifier's training run (defaults: the checkpointed instrument)."""
 
-    n_train_per_class: int = 200  #: training renders per class
-    n_test_per_class: int = 50  #: held-out renders per class (a different seed stream)
-    epochs: int = 12  #: passes over the training renders
+    n_train_per_class: int = 300  #: training renders per class
+    n_test_per_class: int = 100  #: held-out renders per class (a different seed stream)
+    epochs: int = 20  #: passes over the training renders
     batch: int = 64  #: minibatch size
     lr: float = 2e-3  #: Adam learning rate
     shift: int = 2  #: random translation in pixels (augmentation), 0 to disable
+
+
+#: Table-Assembly's bins differ by one 4 cm grid step (2-3 px): it needs more renders and epochs.
+TASK_CONFIGS: dict[str, TrainConfig] = {"table_assembly": TrainConfig(n_train_per_class=400, epochs=30)}
+
+
+def default_config(task_name: str) -> TrainConfig:
+    """The training sizes of the checkpointed instrument for `task_name`."""
+    return TASK_CONFIGS.get(task_name, TrainConfig())
 
 
 def _augment(x: torch.Tensor, shift: int, gen: torch.Generator) -> torch.Tensor:
@@ -262,7 +277,7 @@ def evaluate_accuracy(clf: Classifier, images: np.ndarray, labels: np.ndarray) -
 def train_classifier(task_name: str, view: str, seed: int = 0, config: TrainConfig | None = None,
                      log: Callable[[str], None] | None = None) -> Classifier:
     """Render train and held-out sets, fit a SmallCNN, and report held-out accuracy in the result."""
-    cfg = config or TrainConfig()
+    cfg = config or default_config(task_name)
     task = make_task(task_name)
     try:
         x_tr, y_tr = render_set(task_name, view, cfg.n_train_per_class, seed, task)

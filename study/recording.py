@@ -50,6 +50,7 @@ METHOD_COLOURS = {  # fixed per method so every plot and chart agrees
     "baseline_s": (49, 130, 189),
     "baseline_d": (158, 202, 225),
 }
+EYE_POSITION, EYE_TARGET = (2.6, 0.3, 2.1), (0.0, 0.0, 0.75)  # the 3D view: from the side, clear of the walls
 _PALETTE = ((117, 107, 177), (49, 163, 84), (222, 45, 38), (99, 99, 99))
 _POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
 
@@ -154,7 +155,10 @@ class SessionRecording:
         self.rec.send_property("session", rr.AnyValues(**session))
         for key, value in properties.items():
             if isinstance(value, Mapping):
-                self.rec.send_property(key, rr.AnyValues(**{str(k): _property_values(v) for k, v in value.items()}))
+                # Field names carry the property's name: AnyValues fixes one type per field name
+                # per process, so `seeds.participant` (int) must not be called `participant` (str).
+                fields = {f"{key}.{k}": _property_values(v) for k, v in value.items()}
+                self.rec.send_property(key, rr.AnyValues(**fields))
         self.global_step = 0
         self._task_static: set[str] = set()
         self._shape_keys: dict[str, tuple] = {}  # entity -> shape last logged (dynamic geoms)
@@ -168,12 +172,9 @@ class SessionRecording:
         rows = "\n".join(f"| {i} | {c} |" for i, c in enumerate(classes))
         rec.log(f"{p}/truth/classes", rr.TextDocument(f"| bar | class |\n| --- | --- |\n{rows}",
                                                       media_type="text/markdown"), static=True)
-        for measure in MEASURES:
-            rec.log(f"{p}/truth/{measure}", rr.BarChart.from_fields(color=TRUTH_COLOUR), static=True)
         for i, m in enumerate(self.methods):
             colour = method_colour(m, i)
             for measure in MEASURES:
-                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart.from_fields(color=colour), static=True)
                 rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.SeriesLines(names=[m], colors=[colour]), static=True)
         for cam, c in snapshot["cameras"].items():
             w, h = c["resolution"]
@@ -248,11 +249,14 @@ class SessionRecording:
             text = (f"ep {episode} t {step.t}: robot asks {dialog.get('query', step.query)!r}; "
                     f"human answers {dialog.get('answer', step.message)!r}{rt_text}")
             rec.log(f"{p}/dialog", rr.TextLog(text, level="INFO"))
-        rec.log(f"{p}/truth/robot_belief", rr.BarChart(np.asarray(truth.robot_belief, np.float64)))
-        rec.log(f"{p}/truth/human_belief", rr.BarChart(np.asarray(truth.human_belief, np.float64)))
+        # The colour goes with every chart: BarChart.from_fields(color=...) alone fails in 0.41.
+        for measure in MEASURES:
+            values = np.asarray(getattr(truth, measure), np.float64)
+            rec.log(f"{p}/truth/{measure}", rr.BarChart(values, color=TRUTH_COLOUR))
         for m, out in methods.items():
+            colour = method_colour(m, self.methods.index(m) if m in self.methods else 0)
             for measure in MEASURES:
-                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64)))
+                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64), color=colour))
             views = out.get("human_views")
             if views is not None:
                 rec.log(f"{p}/methods/{m}/human_view", rr.Image(mosaic(views, self.max_views)))
@@ -287,7 +291,8 @@ def _task_layout(task: str, methods: Sequence[str]) -> rrb.Container:
         rrb.Spatial2DView(origin=f"{p}/cameras/robot", name="robot sees"),
         rrb.Spatial2DView(origin=f"{p}/cameras/human", name="human sees"),
         rrb.Spatial2DView(origin=f"{p}/cameras/world", name="world view"),
-        rrb.Spatial3DView(origin=f"{p}/world", name="3D world"),
+        rrb.Spatial3DView(origin=f"{p}/world", name="3D world",
+                          eye_controls=rrb.EyeControls3D(position=EYE_POSITION, look_target=EYE_TARGET)),
         column_shares=[1, 1, 1, 1.6],
     )
     # Rows: robot belief, human belief. Columns: the truth, then each method.
@@ -303,7 +308,8 @@ def _task_layout(task: str, methods: Sequence[str]) -> rrb.Container:
     bottom = rrb.Horizontal(
         rrb.TimeSeriesView(origin=f"{p}/metrics/kl/robot_belief", name="KL robot belief"),
         rrb.TimeSeriesView(origin=f"{p}/metrics/kl/human_belief", name="KL human belief"),
-        rrb.TextLogView(origin=f"{p}/dialog", name="dialogue"),
+        rrb.TextLogView(origin=f"{p}/dialog", name="dialogue",
+                        columns=rrb.TextLogColumns(text_log_columns=["loglevel", "body"])),
         rrb.TextDocumentView(origin=f"{p}/truth/classes", name="classes"),
         column_shares=[2, 2, 2, 1],
     )
@@ -314,6 +320,10 @@ def default_blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Bluep
     """The layout a recording opens with: one tab per task; in each, what the robot, the human and
     the world camera see and the 3D scene; the true beliefs beside each method's; each method's
     sampled human views; the KL time series and the dialogue."""
+    return _blueprint(methods, tasks)
+
+
+def _blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Blueprint:
     if not tasks:
         raise ValueError("default_blueprint needs at least one task")
     return rrb.Blueprint(
@@ -405,3 +415,68 @@ def read_rows(path: str | Path) -> dict[str, list[tuple]]:
         for row in batch.select(names).to_pylist():
             rows.setdefault(chunk.entity_path, []).append(tuple(sorted((k, repr(v)) for k, v in row.items() if v is not None)))
     return {k: sorted(v) for k, v in rows.items()}
+
+
+def read_properties(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The recording properties of an .rrd: property name -> {field: value} (``recording`` holds
+    the recording name)."""
+    props: dict[str, dict[str, Any]] = {}
+    for chunk in _recording_chunks(path):
+        if not chunk.entity_path.startswith("/__properties"):
+            continue
+        name = chunk.entity_path.removeprefix("/__properties").strip("/") or "recording"
+        for row in chunk.to_record_batch().to_pylist():
+            for k, v in row.items():
+                if "RowId" in k or v is None:
+                    continue
+                value = v[0] if isinstance(v, list) and len(v) == 1 else v
+                props.setdefault(name, {})[k.removeprefix(f"{name}.")] = value
+    return props
+
+
+# ---- the real viewer, headless ------------------------------------------------------------------
+def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, port: int = 9877,
+                 settle_s: float = 3.0) -> dict[str, list[str]]:
+    """Open `path` in a headless native viewer and return, for every view of every task tab,
+    view name -> the warnings/errors it reported (an empty list: it drew without complaint).
+
+    A viewer only evaluates the views it shows, so each task's tab is shown in turn (as a
+    blueprint file of that tab alone) at the task's last step. With `screenshot_dir`, saves
+    ``<task>.png`` of each. Needs a Vulkan adapter (Debian: `mesa-vulkan-drivers`); raises
+    RuntimeError when the viewer cannot start.
+    """
+    import tempfile
+
+    from rerun.experimental import ViewerClient  # experimental in 0.41
+
+    os.environ.setdefault("WGPU_BACKEND", "vulkan")
+    path = Path(path).resolve()
+    entities = read_entities(path)
+    props = read_properties(path).get("session", {})
+    methods, tasks = list(props.get("methods", [])), list(props.get("tasks", []))
+    reports: dict[str, list[str]] = {}
+    client = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True,
+                                executable_path=rerun_executable())
+    try:
+        store = client.open(str(path)).store_ids[0]
+        location = next(r.location for r in client.get_state().recordings if r.store_id == store)
+        with tempfile.TemporaryDirectory() as tmp:
+            for task in tasks:
+                steps = set().union(*(s for e, s in entities.items() if e.startswith(f"/{task}/")))
+                if not steps:
+                    continue
+                rbl = Path(tmp) / f"{task}.rbl"
+                _blueprint(methods, [task]).save(APPLICATION_ID, rbl)
+                client.open(str(rbl), navigate=False)  # becomes the app's active blueprint
+                client.set_location(location)
+                client.set_time(TIMELINE_STEP, sequence=max(steps), play_state="paused", recording=store)
+                time.sleep(settle_s)  # let the viewer paint a few frames so views report
+                if screenshot_dir is not None:
+                    Path(screenshot_dir).mkdir(parents=True, exist_ok=True)
+                    (Path(screenshot_dir) / f"{task}.png").write_bytes(client.take_screenshot())
+                for view in client.get_state().views:
+                    if view.origin.startswith(f"/{task}/"):
+                        reports[f"{view.name} ({view.origin})"] = [str(r) for r in view.reports]
+    finally:
+        client.quit()
+    return reports

@@ -34,7 +34,7 @@ def ckpts(ds, tmp_path_factory):
     root = tmp_path_factory.mktemp("ck")
     idx = np.arange(4)
     for m in ("leapt_transformer", "baseline_s", "perspective"):
-        train(m, ds, idx[:3], idx[3:], TINY, PRESET, root / f"{m}.pt", progress=False)
+        train(m, ds, idx[:3], idx[3:], TINY, PRESET, root / f"{m}.pt")
     return root
 
 
@@ -106,3 +106,10 @@ def test_dataset_modalities_mismatch(ds):
     fewer = [s for s in ds.specs if s.name != "prev_action"]
     with pytest.raises(DatasetError, match=r"missing \['prev_action'\]|extra \['prev_action'\]"):
         check_specs(ds, fewer, "data/x")
+
+
+def test_checkpoint_for_other_modalities(ckpts, ds):
+    other = [s if s.name != "message" else ModalitySpec("message", "vector", (9,), "message") for s in ds.specs]
+    with pytest.raises(CheckpointError, match=r"baseline_s\.pt: trained on other modalities.*'message'"):
+        load_checkpoint(ckpts / "baseline_s.pt", specs=other)
+    load_checkpoint(ckpts / "baseline_s.pt", specs=ds.specs)  # the same modalities load fine

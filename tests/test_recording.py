@@ -21,6 +21,7 @@ from study.recording import (
     dialog_entry,
     mosaic,
     read_entities,
+    read_properties,
     read_rows,
     repair_recording,
     verify_recording,
@@ -185,3 +186,13 @@ def test_snapshot_geometry():
     # A MuJoCo camera looks along -z of its frame: the human looks towards the screen (+y).
     assert (-cam["xmat"][:, 2])[1] > 0
     task.close()
+
+
+def test_properties(session):
+    path, _ = session
+    props = read_properties(path)
+    assert props["session"]["study"] == "test" and props["session"]["participant"] == "P01"
+    assert props["session"]["protocol_checksum"] == "sha256:0"
+    assert props["session"]["methods"] == list(METHODS)
+    assert props["seeds"] == {"participant": 7, "fetch_tool": 0, "table_assembly": 1}
+    assert "P01" in props["recording"]["RecordingInfo:name"]

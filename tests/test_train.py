@@ -27,8 +27,8 @@ def test_overfits_tiny_dataset(tmp_path):
     (The total loss includes the entropy bonus and can go negative, so it is not the measure.)"""
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     idx = np.arange(4)
-    out = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(150, ckpt_every=150), tmp_path / "m.pt", seed=0, progress=False)
-    first = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(1), tmp_path / "first.pt", seed=0, progress=False)
+    out = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(150, ckpt_every=150), tmp_path / "m.pt", seed=0)
+    first = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(1), tmp_path / "first.pt", seed=0)
     def rec(h):
         return h["train"]["rec_x"] + h["train"]["rec_y"]
 
@@ -42,13 +42,13 @@ def test_resume_continues_identically(tmp_path):
     tr, va = split_episodes(4, 0.25, seed=0)
     full = tmp_path / "full.pt"
     part = tmp_path / "part.pt"
-    train("baseline_s", ds, tr, va, TINY, _preset(4), full, seed=1, progress=False)
-    train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, progress=False, epochs=2)
+    train("baseline_s", ds, tr, va, TINY, _preset(4), full, seed=1)
+    train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, epochs=2)
     # an interrupted run: the checkpoint says 2 of 4 epochs; fake that by relabelling the run length
     ck = torch.load(part, weights_only=True)
     ck["epochs"], ck["finished"] = 4, False
     torch.save(ck, part)
-    out = train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, progress=False)
+    out = train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1)
     assert out["epoch"] == 4 and len(out["history"]) == 4
     a, b = read_checkpoint(full)["state_dict"], read_checkpoint(part)["state_dict"]
     for k in a:
@@ -58,8 +58,8 @@ def test_resume_continues_identically(tmp_path):
 def test_finished_run_is_not_retrained(tmp_path):
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     p = tmp_path / "d.pt"
-    first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p, progress=False)
-    again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p, progress=False)
+    first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
+    again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
     assert first["content_checksum"] == again["content_checksum"]
 
 

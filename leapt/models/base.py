@@ -41,7 +41,8 @@ class ModelConfig:
     h_kl_rep: float = 0.1
     h_rep_free: float = 1.0
     entropy_bonus: float = 20.0  #: weight on the batch-marginal entropy of q(h | y)
-    confidence_bonus: float = 20.0  #: weight on minus the per-sample entropy of q(h | y)
+    confidence_bonus: float = 10.0  #: weight on minus the per-sample entropy of q(h | y) (20 collapsed to 2 codes, 5 stayed uniform)
+    y_detach_s: bool = True  #: LEAPT: decode y from [stop-grad(s), h] (else s memorised y and h collapsed)
     prior_prev_h: bool = False  #: feed h_{t-1} to p(h_t | ...) (tasks whose hidden state moves with actions)
     h_prev_dropout: float = 0.5  #: dropout on h_{t-1} in the h prior when it is fed
     y_drop: float = 0.5  #: Baseline-S: probability that an episode's y inputs are zeroed

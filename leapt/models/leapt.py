@@ -86,7 +86,8 @@ class LeaptModel(WorldModel):
         kl_h, raw_h = balanced_kl(q_h, p_h, c.h_kl_dyn, c.h_kl_rep, 0.0, c.h_rep_free)
 
         rec_x = self._recon(self.x_dec, self.ego_targets, s, batch)
-        rec_y = self._recon(self.y_dec, self.complete_specs, torch.cat([s, h], -1), batch)
+        s_y = s.detach() if c.y_detach_s else s
+        rec_y = self._recon(self.y_dec, self.complete_specs, torch.cat([s_y, h], -1), batch)
         ent = marginal_entropy(q_h.probs)
         q_ent = q_h.entropy().mean()
         # distinct codes (high marginal entropy) that are each used confidently (low per-sample

@@ -34,6 +34,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _bar(total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, dynamic_ncols=True, leave=True)
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -71,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         epochs = args.epochs if args.epochs is not None else (preset.pt_epochs if m == "perspective" else preset.epochs)
         t0 = time.perf_counter()
         try:
-            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=args.seed, resume=not args.no_resume, epochs=epochs)
+            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=args.seed, resume=not args.no_resume, epochs=epochs, progress=_bar)
         except (DatasetError, CheckpointError) as err:
             raise UserError(str(err)) from None
         val = res["history"][-1]["val"] if res.get("history") else {}

@@ -1,0 +1,340 @@
+"""Study sessions: per participant an independent job, protocol + participant + seed -> one .rrd
+and that participant's rows of the results table.
+
+At every step the robot policy asks, the participant answers, MuJoCo steps, and all methods update
+their beliefs from the same stream (steps 1..t only). The measures are KL divergences between the
+evaluation classifier's histogram over each method's samples and the Bayes-rational distribution
+set by what the participant actually communicated (the paper's human-study measure).
+
+Crash safety: a participant's rows are written atomically per finished episode to
+`parts/<id>.csv`; `parts/<id>.done` marks a participant whose recording closed and verified. A
+rerun skips finished participants and re-runs an interrupted one from its start (the recording
+is rebuilt; rows already written are kept and must be reproduced exactly, else it stops).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from participants.base import Participant
+from participants.keylog import KeyLogError, read_keylog
+from participants.replay import ReplayParticipant
+from participants.scripted import ScriptedParams, ScriptedParticipant
+from study.errors import UserError
+from study.protocol import ParticipantSpec, Protocol, load_protocol
+
+RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
+MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
+STEP_SECONDS = 1.0  # simulated time the robot takes per step, on top of the participant's answer
+
+
+# ---- participants ------------------------------------------------------------------------------
+def make_participant(protocol: Protocol, spec: ParticipantSpec, task: str) -> Participant:
+    """The participant object of `spec` for one task."""
+    if spec.kind == "scripted":
+        params = ScriptedParams(seed=spec.seed, **spec.params) if spec.params else ScriptedParams.individual(spec.seed)
+        return ScriptedParticipant(spec.id, params)
+    try:
+        return ReplayParticipant(spec.keylogs[task], task=task, protocol_checksum=protocol.sha256)
+    except KeyLogError as err:
+        raise UserError(str(err)) from None
+
+
+def check_keylogs(protocol: Protocol) -> None:
+    """Every key log reads, is for its task and protocol, and has the protocol's episode seeds."""
+    for spec in protocol.participants:
+        for task, path in spec.keylogs.items():
+            try:
+                log = read_keylog(path)
+            except KeyLogError as err:
+                raise UserError(str(err)) from None
+            h = log.header
+            problems = []
+            if h.task != task:
+                problems.append(f"it was recorded for task {h.task!r}")
+            if h.protocol_checksum != protocol.sha256:
+                problems.append("it was recorded under another version of the protocol (checksum differs)")
+            if h.participant != spec.id:
+                problems.append(f"it belongs to participant {h.participant!r}")
+            if list(h.seeds.get("episodes", [])) != protocol.episode_seeds(spec)[: len(h.seeds.get("episodes", []))] \
+                    or len(h.seeds.get("episodes", [])) < protocol.episode_seeds(spec).__len__():
+                problems.append(f"its episode seeds {h.seeds.get('episodes')} are not the protocol's {protocol.episode_seeds(spec)}")
+            if problems:
+                raise UserError(f"{path}: key log of {spec.id} for {task} does not fit {protocol.path}: "
+                                f"{'; '.join(problems)}; re-record it or fix the protocol")
+
+
+# ---- results files -----------------------------------------------------------------------------
+def rows_to_csv(rows: list[dict], header: bool) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=RESULT_FIELDS, lineterminator="\n")
+    if header:
+        w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def atomic_write(path: Path, text: str) -> None:
+    """Write `text` to `path` so that a kill leaves either the old or the new file, never half."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_part(path: Path) -> dict[tuple[str, int], list[dict]]:
+    """Rows already written for a participant, grouped by (task, episode)."""
+    if not path.exists():
+        return {}
+    out: dict[tuple[str, int], list[dict]] = {}
+    with open(path, encoding="utf-8", newline="") as f:
+        for row in csv.DictReader(f):
+            out.setdefault((row["task"], int(row["episode"])), []).append(row)
+    return out
+
+
+def _fmt(v: float) -> str:
+    return repr(round(float(v), 10))
+
+
+# ---- one participant ---------------------------------------------------------------------------
+@dataclass
+class Job:
+    """What a worker process needs to run one participant (picklable)."""
+
+    protocol_path: str
+    out: str
+    index: int
+    checkpoints: str = "checkpoints"
+    seed: int | None = None  # overrides the protocol's study.seed (model sampling seeds)
+
+
+def run_participant(job: Job, progress: bool = False) -> dict:
+    """Run one participant end to end; returns a summary (rows written, seconds, rerun cost)."""
+    import torch
+
+    from leapt.live import LiveBelief
+    from study import metrics
+    from study.classifiers import load_or_train_classifier
+    from study.collect import code_version
+    from study.models_store import load_task_models
+    from study.recording import SessionRecording, dialog_entry, verify_recording
+    from study.robot import make_policy
+    from study.tasks import make_task
+    from study.tasks.snapshot import scene_snapshot
+
+    torch.set_num_threads(1)
+    protocol = load_protocol(job.protocol_path)
+    spec = protocol.participants[job.index]
+    out = Path(job.out)
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    part_path, done_path = parts / f"{spec.id}.csv", parts / f"{spec.id}.done"
+    if done_path.exists():
+        return {"participant": spec.id, "skipped": True}
+    stored = read_part(part_path)
+    order = protocol.task_order(job.index)
+    props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
+             "code_version": code_version(), "kind": spec.kind,
+             "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
+    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order)
+    t_start, rerun_s, session_time = time.perf_counter(), 0.0, 0.0
+    written = []
+    for task_name in order:
+        task = make_task(task_name)
+        models = load_task_models(task_name, list(protocol.methods), task.modality_specs(), Path(job.checkpoints))
+        clf = load_or_train_classifier(task_name, "world", root=Path(job.checkpoints) / "classifiers")
+        k = len(task.label_classes)
+        policy = make_policy(task, **protocol.robot.get(task_name, {}))
+        participant = make_participant(protocol, spec, task_name)
+        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles) for m in protocol.methods}
+        ego_name = "robot_image"
+        for episode, seed in enumerate(protocol.episode_seeds(spec)):
+            step = task.reset(seed)
+            policy.reset()
+            study_seed = protocol.seed if job.seed is None else job.seed
+            for i, lb in enumerate(lives.values()):
+                lb.reset(seed=int(np.random.SeedSequence([study_seed, spec.seed, episode, i]).generate_state(1)[0]))
+            rows: list[dict] = []
+            dialog = None
+            while True:
+                arrays = task.step_arrays(step)
+                truth = step.truth
+                # The human-study ground truth: what the participant has communicated so far.
+                target = truth.robot_belief
+                beliefs, kls = {}, {"robot_belief": {}, "human_belief": {}}
+                for m, lb in lives.items():
+                    lb.observe(arrays)
+                    robot_labels = clf.predict(np.asarray(lb.sample_world()["world_image"]))
+                    human_labels = clf.predict(np.asarray(lb.predict_human_belief()["world_image"]))
+                    views = np.asarray(lb.predict_human_view(arrays["human_pose"], n=min(8, protocol.particles))[ego_name])
+                    p_robot = metrics.histogram(robot_labels, k)
+                    p_human = metrics.histogram(human_labels, k)
+                    values = {"robot_belief_kl": metrics.kl(p_robot, truth.robot_belief),
+                              "human_belief_kl": metrics.kl(p_human, target),
+                              "human_belief_consistent": metrics.consistent_share(human_labels, target)}
+                    kls["robot_belief"][m] = values["robot_belief_kl"]
+                    kls["human_belief"][m] = values["human_belief_kl"]
+                    beliefs[m] = {"robot_belief": p_robot, "human_belief": p_human, "human_views": views}
+                    for measure in MEASURES:
+                        rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
+                                     "method": m, "episode": episode, "step": step.t, "measure": measure,
+                                     "value": _fmt(values[measure])})
+                t0 = time.perf_counter()
+                rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
+                             session_time=session_time)
+                rerun_s += time.perf_counter() - t0
+                if step.done:
+                    break
+                action, query = policy.act(step)
+                answer, rt = None, None
+                if query != "none":
+                    prompt = task.prompt(query, episode=episode)
+                    response = participant.answer(prompt)
+                    answer, rt = response.symbol, response.response_time
+                step = task.step(action, query, answer)
+                session_time += STEP_SECONDS + (rt or 0.0)
+                dialog = (dialog_entry(task.vocab.query_text[query], task.vocab.answer_label[step.message], rt)
+                          if query != "none" else None)
+            key = (task_name, episode)
+            as_text = [{f: str(r[f]) for f in RESULT_FIELDS} for r in rows]
+            if key in stored:
+                if stored[key] != as_text:
+                    raise UserError(f"{part_path}: {spec.id} {task_name} episode {episode} no longer reproduces "
+                                    "the rows written before the interruption (code or models changed); "
+                                    "start the study afresh with --fresh")
+            else:
+                stored[key] = as_text
+                written.append(key)
+                all_rows = [r for rs in stored.values() for r in rs]
+                atomic_write(part_path, rows_to_csv(all_rows, header=True))
+        task.close()
+    t0 = time.perf_counter()
+    rec.close()
+    rerun_s += time.perf_counter() - t0
+    verify_recording(out / f"{spec.id}.rrd")
+    atomic_write(done_path, json.dumps({"participant": spec.id, "episodes": len(stored)}) + "\n")
+    return {"participant": spec.id, "skipped": False, "written": len(written),
+            "seconds": time.perf_counter() - t_start, "rerun_seconds": rerun_s}
+
+
+# ---- the whole study ---------------------------------------------------------------------------
+def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
+    from study.collect import code_version
+
+    return {
+        "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,
+        "protocol": protocol.raw, "code_version": code_version(), "tasks": list(protocol.tasks),
+        "methods": list(protocol.methods), "episodes_per_task": protocol.episodes_per_task,
+        "particles": protocol.particles, "seed": protocol.seed, "counterbalance": protocol.counterbalance, "dv": "human_belief_kl",
+        "measures": list(MEASURES), "model_preset": protocol.preset, "checkpoints": checksums,
+        "participants": [{"id": s.id, "kind": s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
+                          "recording": f"{s.id}.rrd"} for i, s in enumerate(protocol.participants)],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("checkpoints")) -> None:
+    """Check the output folder, train what is missing, and write the session manifest."""
+    from study.classifiers import load_or_train_classifier
+    from study.models_store import ensure_trained, load_task_models
+    from study.tasks import make_task
+
+    manifest_path = out / "session.json"
+    if manifest_path.exists() and not fresh:
+        old = json.loads(manifest_path.read_text())
+        if old.get("protocol_sha256") != protocol.sha256:
+            raise UserError(f"{out}: holds a session of another protocol (or an edited one); "
+                            "pass --fresh to start over or --out for a new folder")
+    if fresh and out.exists():
+        for p in [*out.glob("parts/*"), *out.glob("*.rrd"), out / "results.csv"]:
+            p.unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    checksums = {}
+    for task_name in protocol.tasks:
+        ensure_trained(task_name, list(protocol.methods), protocol.preset, checkpoints)
+        task = make_task(task_name)
+        checksums[task_name] = load_task_models(task_name, list(protocol.methods), task.modality_specs(),
+                                                checkpoints).checksums
+        task.close()
+        load_or_train_classifier(task_name, "world", root=checkpoints / "classifiers", log=print)
+    if not manifest_path.exists() or fresh:
+        atomic_write(manifest_path, json.dumps(_manifest(protocol, out, checksums), indent=2) + "\n")
+
+
+def assemble_results(protocol: Protocol, out: Path) -> Path:
+    """Concatenate the participants' rows, in protocol order, into `results.csv`."""
+    header, body = None, []
+    for spec in protocol.participants:
+        text = (out / "parts" / f"{spec.id}.csv").read_text(encoding="utf-8")
+        first, _, rest = text.partition("\n")
+        header = header or first
+        body.append(rest)
+    atomic_write(out / "results.csv", header + "\n" + "".join(body))
+    return out / "results.csv"
+
+
+def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,
+              report: bool = True, seed: int | None = None, checkpoints: str | Path = "checkpoints") -> Path:
+    """Run (or resume) every participant of a protocol; returns the recordings folder."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from tqdm import tqdm
+
+    protocol = load_protocol(protocol_path)
+    check_keylogs(protocol)
+    out = Path(out) if out else Path("recordings") / protocol.study
+    prepare(protocol, out, fresh, Path(checkpoints))
+    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed) for i in range(len(protocol.participants))]
+    t0 = time.perf_counter()
+    summaries = []
+    bar = tqdm(total=len(job_list), desc=f"{protocol.study}: participants", unit="participant")
+    if jobs <= 1:
+        for job in job_list:
+            summaries.append(run_participant(job))
+            bar.update(1)
+    else:
+        # spawn, not fork: each worker opens its own EGL context and torch state.
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+            for summary in pool.map(run_participant, job_list):
+                summaries.append(summary)
+                bar.update(1)
+    bar.close()
+    results = assemble_results(protocol, out)
+    wall = time.perf_counter() - t0
+    print_summary(protocol, results, summaries, wall)
+    if report:
+        from study.report import write_report
+
+        md, page = write_report(out)
+        print(f"report: {md} and {page}")
+    return out
+
+
+def print_summary(protocol: Protocol, results: Path, summaries: list[dict], wall: float) -> None:
+    """Mean of the dependent variable per task and method, and where the time went."""
+    import pandas as pd
+
+    df = pd.read_csv(results)
+    dv = df[df.measure == "human_belief_kl"].groupby(["task", "method"])["value"].mean().unstack()
+    ran = [s for s in summaries if not s.get("skipped")]
+    rerun = sum(s.get("rerun_seconds", 0.0) for s in ran)
+    busy = sum(s.get("seconds", 0.0) for s in ran)
+    print(f"\n{protocol.study}: {len(protocol.participants)} participants "
+          f"({len(ran)} run now, {len(summaries) - len(ran)} already finished) in {wall:.1f} s")
+    if busy:
+        print(f"Rerun logging: {rerun:.1f} s of {busy:.1f} s of participant work ({100 * rerun / busy:.1f}%)")
+    print("mean human-belief KL (lower is better):")
+    print(dv[[m for m in protocol.methods if m in dv.columns]].round(3).to_string())
+    print(f"results: {results}")
