@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/leapt-study demo
+	$(VENV)/bin/leapt-study run protocols/pilot.toml
 
 test: $(STAMP)
 	$(VENV)/bin/pytest
@@ -21,4 +21,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 previews: $(STAMP)
-	for t in fetch_tool table_assembly false_belief; do $(VENV)/bin/leapt-study tasks preview --task $$t; done
+	$(VENV)/bin/leapt-study tasks preview --task all

@@ -101,7 +101,7 @@ def sheet(task: str, method: str, ds, model, pt, episodes: list[int], n: int, ou
     fig.suptitle(f"{task} / {method}", fontsize=9)
     fig.tight_layout(pad=0.3)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=80)
+    fig.savefig(out, dpi=110)
     plt.close(fig)
 
 

@@ -51,6 +51,8 @@ class LiveBelief:
         self.robot = self.model.init_belief(self.n, streams=1)
         self.human = self.model.init_belief(self.n, streams=self.n)
         self.t = 0
+        self._worlds: dict | None = None  # y-hat of this step's particles, decoded once
+        self._views: tuple[Tensor, dict] | None = None  # (human pose, d_chi views) of this step
 
     def _run(self, fn):
         with torch.random.fork_rng(devices=[]):
@@ -68,6 +70,7 @@ class LiveBelief:
             raise KeyError(f"observe() is missing inputs {missing}")
 
         def go():
+            self._worlds, self._views = None, None
             inputs = {k: _as_batch(step[k]) for k in self.input_names}
             self.robot = self.model.observe(self.robot, inputs)
             if self.track_human and all(k in step for k in self.other_pose_names) and self.other_pose_names:
@@ -84,7 +87,9 @@ class LiveBelief:
     def _observe_human(self, inputs: dict[str, Tensor], step: dict) -> None:
         n = self.n
         pose = torch.cat([_as_batch(step[k], n).float().reshape(n, -1) for k in self.other_pose_names], -1)
-        views = self.perspective.render(self.model.decode_world(self.robot["particles"]), pose)
+        self._worlds = self.model.decode_world(self.robot["particles"])
+        views = self.perspective.render(self._worlds, pose)
+        self._views = (pose[0], views)
         human = {k: v.expand(n, *v.shape[1:]) for k, v in inputs.items()}
         human.update(views)
         # the human's own pose takes the place of the robot's in the human's inference inputs
@@ -103,7 +108,9 @@ class LiveBelief:
         """Task-complete samples ``{name: uint8 [n, H, W, C]}`` from the robot's belief."""
         self._need_step()
         k = self._count(n)
-        return self._run(lambda: self.model.decode_world({a: b[:k] for a, b in self.robot["particles"].items()}))
+        if self._worlds is None:
+            self._worlds = self._run(lambda: self.model.decode_world(self.robot["particles"]))
+        return {a: b[:k] for a, b in self._worlds.items()}
 
     def predict_human_view(self, pose, n: int | None = None) -> dict[str, Tensor]:
         """What the human at ``pose`` sees (visual PT): ``{ego image name: uint8 [n, H, W, C]}``."""
@@ -111,8 +118,11 @@ class LiveBelief:
         if self.perspective is None:
             raise RuntimeError("predict_human_view needs a perspective model (d_chi)")
         k = self._count(n)
+        poses = self._human_pose(pose, k)
+        if self._views is not None and torch.equal(self._views[0], poses[0]):
+            return {a: b[:k] for a, b in self._views[1].items()}  # rendered in observe() already
         ys = self.sample_world(k)
-        return self._run(lambda: self.perspective.render(ys, self._human_pose(pose, k)))
+        return self._run(lambda: self.perspective.render(ys, poses))
 
     def predict_human_belief(self, n: int | None = None) -> dict[str, Tensor]:
         """Task-complete samples from the simulated human's belief (belief PT), ``[n, ...]``."""

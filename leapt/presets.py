@@ -42,9 +42,9 @@ _PAPER = {
 }
 # Pilot: same data, fewer passes, a higher learning rate (SPEC §4 prototype: 6e-4, batch 16).
 _PILOT = {
-    "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", epochs=150, pt_epochs=60, lr=6e-4, ckpt_every=10),
-    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", epochs=20, pt_epochs=8, lr=6e-4, ckpt_every=2),
-    "false_belief": replace(_PAPER["false_belief"], name="pilot", epochs=300, pt_epochs=150, lr=6e-4, ckpt_every=25),
+    "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", epochs=150, pt_epochs=200, lr=6e-4, ckpt_every=10),
+    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", epochs=20, pt_epochs=40, lr=6e-4, ckpt_every=2),
+    "false_belief": replace(_PAPER["false_belief"], name="pilot", epochs=300, pt_epochs=500, lr=6e-4, ckpt_every=25),
 }
 
 

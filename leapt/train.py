@@ -176,7 +176,7 @@ def train(
     data_sum = ds.manifest.get("checksum") or arrays_checksum(ds.arrays)
     epochs = preset.epochs if epochs is None else epochs
     meta = {
-        "task": task, "method": method, "config": cfg.to_dict(), "preset": preset.to_dict(), "seed": seed,
+        "task": task, "method": method, "config": cfg.to_dict(), "preset": _run_settings(preset), "seed": seed,
         "specs": [s.to_dict() for s in ds.specs], "dataset_checksum": data_sum, "epochs": epochs,
         "train_episodes": [int(i) for i in train_idx], "val_episodes": [int(i) for i in val_idx],
     }
@@ -196,7 +196,7 @@ def train(
             batches.rng.bit_generator.state = old["batch_rng"]
             start, history = old["epoch"], list(old["history"])
             if old.get("finished"):
-                return {k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}
+                return {**{k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}, "skipped": True}
         else:
             changed = sorted(k for k, v in meta.items() if old.get(k) != v)
             print(f"{path}: made with other settings ({', '.join(changed)}); training from scratch", file=sys.stderr)
@@ -228,6 +228,12 @@ def train(
     bar.close()
     ck = read_checkpoint(path)
     return {k: v for k, v in ck.items() if k not in ("state_dict", "optimizer")}
+
+
+def _run_settings(preset: TrainPreset) -> dict:
+    """The preset fields that shape a run (epoch counts are stored per run, so changing d_chi's
+    epochs does not invalidate the world models' checkpoints)."""
+    return {k: v for k, v in preset.to_dict().items() if k not in ("epochs", "pt_epochs", "episodes", "T")}
 
 
 class _NoBar:

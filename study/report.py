@@ -383,14 +383,24 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
     methods = method_order(list(session["methods"]))
     dv = dv_table(df, session["dv"])
     source = str(folder / "results.csv")
-    results = {t: analyze_task(dv, t, methods, source, padjust) for t in session["tasks"]}
+    # A task whose data cannot be analysed (e.g. no variance) is reported as such, with the
+    # reason, while the other tasks are still analysed: the report never silently drops one.
+    results: dict[str, RMAnalysis | str] = {}
+    for t in session["tasks"]:
+        try:
+            results[t] = analyze_task(dv, t, methods, source, padjust)
+        except UserError as err:
+            results[t] = str(err)
     blocks = [Block("heading", "Summary"),
               Block("table", headers=["Task", "Omnibus (repeated-measures ANOVA)", "Sphericity"],
-                    rows=[[DISPLAY.get(t, t), apa.omnibus_line(r), _verdict(r)]
-                          for t, r in results.items()])]
+                    rows=[[DISPLAY.get(t, t), apa.omnibus_line(r), _verdict(r)] if not isinstance(r, str)
+                          else [DISPLAY.get(t, t), f"not analysed: {r}", "—"] for t, r in results.items()])]
     blocks += _design_blocks(session, methods, folder)
     for task, res in results.items():
-        blocks += _task_blocks(df, res, task, methods, session["dv"])
+        if isinstance(res, str):
+            blocks += [Block("heading", DISPLAY.get(task, task)), Block("para", f"Not analysed: {res}")]
+        else:
+            blocks += _task_blocks(df, res, task, methods, session["dv"])
     return f"LEAPT human study report: {session['study']}", blocks
 
 

@@ -25,9 +25,9 @@ def test_train_command_writes_checkpoint(data, tmp_path, capsys):
     args = ["train", "--task", "fetch_tool", "--method", "baseline_d", "--data", str(data), "--out", str(out), "--epochs", "1"]
     assert main(args) == 0
     assert (out / "baseline_d.pt").is_file()
-    assert "baseline_d: 1 steps" in capsys.readouterr().out
+    assert "baseline_d: 1 steps, trained in" in capsys.readouterr().out
     assert main(args) == 0  # finished run: loaded, not retrained
-    assert "baseline_d: 1 steps" in capsys.readouterr().out
+    assert "baseline_d: 1 steps, already trained" in capsys.readouterr().out
 
 
 def test_dataset_of_another_task(data, tmp_path, capsys):

@@ -15,8 +15,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     lp = tsub.add_parser("list", help="list the tasks with their cameras, vocabularies and actions")
     lp.set_defaults(func=run_list)
     pp = tsub.add_parser("preview", help="write a contact sheet of one episode")
-    pp.add_argument("--task", required=True, choices=TASK_NAMES, help="which task")
-    pp.add_argument("--out", default=None, help="PNG to write (default docs/img/preview_<task>.png)")
+    pp.add_argument("--task", required=True, choices=(*TASK_NAMES, "all"), help="which task, or all")
+    pp.add_argument("--out", default=None,
+                    help="PNG to write (default docs/img/preview_<task>.png); with --task all, a folder")
     pp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pp.set_defaults(func=run_preview)
     p.set_defaults(func=run_list)
@@ -37,6 +38,13 @@ def run_list(args: argparse.Namespace) -> int:
 def run_preview(args: argparse.Namespace) -> int:
     from study.preview import write_preview
 
+    from pathlib import Path
+
+    if args.task == "all":
+        folder = Path(args.out or "docs/img")
+        for task in TASK_NAMES:
+            print(f"wrote {write_preview(task, folder / f'preview_{task}.png', args.seed)}")
+        return 0
     out = write_preview(args.task, args.out or f"docs/img/preview_{args.task}.png", args.seed)
     print(f"wrote {out}")
     return 0

@@ -82,5 +82,6 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(str(err)) from None
         val = res["history"][-1]["val"] if res.get("history") else {}
         shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
-        print(f"{m}: {res['step']} steps in {time.perf_counter() - t0:.0f} s -> {out / (m + '.pt')} (held-out: {shown})")
+        done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
+        print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
     return 0

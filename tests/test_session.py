@@ -1,0 +1,103 @@
+"""Study sessions end to end: recordings, results, resume after SIGKILL, bad protocols."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from study.cli import main
+from study.recording import read_entities, verify_recording
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "protocols" / "smoke.toml"
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    from session_env import build_env
+
+    return build_env(tmp_path_factory.mktemp("env"))
+
+
+@pytest.fixture(scope="module")
+def finished(ckpt, tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "smoke"
+    assert main(["run", str(SMOKE), "--out", str(out), "--checkpoints", str(ckpt), "--jobs", "1"]) == 0
+    return out
+
+
+def test_session_writes_recordings_results_and_report(finished):
+    df = pd.read_csv(finished / "results.csv")
+    assert set(df.participant) == {"S01", "S02"}
+    assert set(df.method) == {"leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"}
+    assert set(df.measure) == {"robot_belief_kl", "human_belief_kl", "human_belief_consistent"}
+    # one row per participant x task x method x episode x step x measure: T=5 and T=10 steps
+    per = df.groupby(["participant", "task", "method", "measure"]).size()
+    assert set(per.xs("fetch_tool", level="task")) == {5} and set(per.xs("table_assembly", level="task")) == {10}
+    assert df.value.notna().all() and (df[df.measure.str.endswith("kl")].value >= 0).all()
+    assert (finished / "report.md").exists() and (finished / "report.html").exists()
+
+
+def test_every_entity_of_the_layout_is_there_for_every_step(finished):
+    for pid in ("S01", "S02"):
+        path = finished / f"{pid}.rrd"
+        verify_recording(path)
+        entities = read_entities(path)
+        for task, steps in (("fetch_tool", 5), ("table_assembly", 10)):
+            wanted = [f"/{task}/cameras/robot", f"/{task}/cameras/human", f"/{task}/cameras/world",
+                      f"/{task}/truth/robot_belief", f"/{task}/truth/human_belief"]
+            for m in ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"):
+                wanted += [f"/{task}/methods/{m}/robot_belief", f"/{task}/methods/{m}/human_belief",
+                           f"/{task}/methods/{m}/human_view", f"/{task}/metrics/kl/human_belief/{m}",
+                           f"/{task}/metrics/kl/robot_belief/{m}"]
+            counts = {e: len(entities.get(e, ())) for e in wanted}
+            assert all(c == steps for c in counts.values()), counts
+
+
+def test_rerun_of_a_finished_study_skips_everything(finished, ckpt):
+    before = (finished / "results.csv").read_bytes()
+    assert main(["run", str(SMOKE), "--out", str(finished), "--checkpoints", str(ckpt), "--no-report"]) == 0
+    assert (finished / "results.csv").read_bytes() == before
+
+
+def test_sigkill_mid_episode_then_rerun_gives_identical_results(finished, ckpt, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "study.cli", "run", str(SMOKE), "--out", str(out), "--checkpoints", str(ckpt),
+           "--jobs", "1", "--no-report"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    # Kill once the first participant has finished an episode and its recording is being written.
+    part = out / "parts" / "S01.csv"
+    deadline = time.monotonic() + 300
+    while not part.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    assert proc.poll() is None, "the session ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "results.csv").exists()
+    assert main(cmd[3:]) == 0
+    assert (out / "results.csv").read_bytes() == (finished / "results.csv").read_bytes()
+    for pid in ("S01", "S02"):
+        verify_recording(out / f"{pid}.rrd")
+
+
+@pytest.mark.parametrize("edit", [
+    lambda s: s.replace("seed = 7", "seed = 7\nbogus = 1"),
+    lambda s: s.replace("episodes_per_task = 1", "episodes_per_task = 0"),
+    lambda s: s.replace('id = "S02"', 'id = "S01"'),
+])
+def test_malformed_protocol_exits_2_before_any_work(tmp_path, edit, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(edit(SMOKE.read_text()))
+    out = tmp_path / "never"
+    assert main(["run", str(bad), "--out", str(out)]) == 2
+    assert not out.exists()
+    assert str(bad) in capsys.readouterr().err
