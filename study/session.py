@@ -238,7 +238,7 @@ def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
         "methods": list(protocol.methods), "episodes_per_task": protocol.episodes_per_task,
         "particles": protocol.particles, "seed": protocol.seed, "counterbalance": protocol.counterbalance, "dv": "human_belief_kl",
         "measures": list(MEASURES), "model_preset": protocol.preset, "checkpoints": checksums,
-        "participants": [{"id": s.id, "kind": s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
+        "participants": [{"id": s.id, "kind": "replay" if s.kind == "keylog" else s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
                           "recording": f"{s.id}.rrd"} for i, s in enumerate(protocol.participants)],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

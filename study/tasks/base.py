@@ -83,6 +83,7 @@ class Task(ABC):
         opt.geomgroup[:] = 1
         if camera in scene.AGENT_GROUP:
             opt.geomgroup[scene.AGENT_GROUP[camera]] = 0  # an agent does not see its own head
+            opt.geomgroup[scene.GROUP_WORLD_MARKER] = 0
         elif self.occluder_in_world_view is False:
             opt.geomgroup[scene.GROUP_OCCLUDER] = 0
         return opt

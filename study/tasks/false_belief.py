@@ -71,6 +71,8 @@ class FalseBelief(Task):
               {scene.box_geom("drill_body", "0 0 0.07", "0.05 0.02 0.025", "0.15 0.15 0.18 1")}
               {scene.box_geom("drill_grip", "0.02 0 0.03", "0.012 0.015 0.03", "0.95 0.75 0.1 1")}
               {scene.box_geom("drill_bit", "-0.075 0 0.07", "0.025 0.004 0.004", "0.7 0.7 0.72 1")}
+              {scene.box_geom("drill_marker", "0 0.01 0.27", "0.09 0.06 0.03", "0.98 0.8 0.05 1",
+                              group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         bodies = [_box_xml(c) for c in BOX_COLOURS] + [drill]
         return "\n".join(static + bodies + [scene.agent_xml("robot", 50), scene.agent_xml("human", 50)])

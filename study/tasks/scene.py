@@ -2,7 +2,8 @@
 
 Agents are mocap bodies (kinematic: the study moves them, MuJoCo renders and resolves geometry).
 Geom groups: 0 static world, 1 task objects, 2 occluders hidden in the task-complete view,
-3 robot body, 4 human body. An ego camera hides its own agent's group.
+3 robot body, 4 human body, 5 markers shown only in the task-complete view. An ego camera hides
+its own agent's group and the markers.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import mujoco
 import numpy as np
 
 GROUP_STATIC, GROUP_OBJECTS, GROUP_OCCLUDER, GROUP_ROBOT, GROUP_HUMAN = 0, 1, 2, 3, 4
+GROUP_WORLD_MARKER = 5  # legible markers drawn only in the task-complete (world) view
 AGENT_GROUP = {"robot": GROUP_ROBOT, "human": GROUP_HUMAN}
 AGENT_RGBA = {"robot": "0.55 0.6 0.68 1", "human": "0.9 0.7 0.55 1"}
 PARKED = np.array([0.0, 0.0, -20.0])  # where unused objects wait, far below the floor

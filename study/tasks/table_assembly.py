@@ -81,11 +81,15 @@ class TableAssembly(Task):
         hole = f"""<body name="hole" mocap="true" pos="0 0 -20">
               {scene.box_geom("socket", "0 0 0.025", "0.035 0.035 0.025", "0.1 0.2 0.85 1")}
               {scene.box_geom("socket_mouth", "0 0 0.051", "0.018 0.018 0.001", "0.02 0.02 0.05 1")}
+              {scene.box_geom("hole_marker", "0 0 0.06", "0.05 0.05 0.002", "0.1 0.2 0.85 1",
+                              group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         table = f"""<body name="table" mocap="true" pos="0 0 -20">
               {scene.box_geom("tabletop", "0 0 0", "0.45 0.44 0.02", wood, group=scene.GROUP_OCCLUDER)}
               <geom name="peg" type="cylinder" fromto="0 0 -0.02 0 0 -0.24" size="0.03"
                     rgba="0.9 0.15 0.1 1" group="1" contype="0" conaffinity="0"/>
+              <geom name="peg_marker" type="cylinder" pos="0 0 0.03" size="0.045 0.002"
+                    rgba="0.95 0.15 0.1 1" group="{scene.GROUP_WORLD_MARKER}" contype="0" conaffinity="0"/>
             </body>"""
         return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
 
