@@ -51,6 +51,11 @@ class LiveBelief:
         self.robot = self.model.init_belief(self.n, streams=1)
         self.human = self.model.init_belief(self.n, streams=self.n)
         self.t = 0
+        self._clear_cache()
+
+    def _clear_cache(self) -> None:
+        # Belief PT already decodes every robot particle and renders it from the human's pose;
+        # sample_world / predict_human_view at the same step reuse those instead of decoding twice.
         self._worlds: dict | None = None  # y-hat of this step's particles, decoded once
         self._views: tuple[Tensor, dict] | None = None  # (human pose, d_chi views) of this step
 

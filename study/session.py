@@ -314,6 +314,11 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
     results = assemble_results(protocol, out)
     wall = time.perf_counter() - t0
     print_summary(protocol, results, summaries, wall)
+    ran = [s for s in summaries if not s.get("skipped")]
+    timing = {"wall_s": wall, "jobs": jobs, "participants_run": len(ran),
+              "participant_work_s": sum(s.get("seconds", 0.0) for s in ran),
+              "rerun_s": sum(s.get("rerun_seconds", 0.0) for s in ran)}
+    atomic_write(out / "timing.json", json.dumps(timing, indent=2) + "\n")
     if report:
         from study.report import write_report
 
