@@ -4,7 +4,7 @@ Writes a plausible short session (see bench/recording_cost.py), opens it in `rer
 (needs Vulkan; Debian: `apt-get install -y mesa-vulkan-drivers`), checks that no view failed to
 visualise, and saves the fetch_tool tab.
 
-    .venv/bin/python bench/viewer_screenshot.py [--out docs/img/rerun_blueprint.png]
+    .venv/bin/python bench/viewer_screenshot.py [--rrd recordings/pilot/P01.rrd] [--out docs/img/rerun_blueprint.png]
 """
 
 from __future__ import annotations
@@ -26,10 +26,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=REPO / "docs/img/rerun_blueprint.png", help="PNG to write")
     ap.add_argument("--task", default="fetch_tool", help="which task's tab to save")
+    ap.add_argument("--rrd", type=Path, default=None,
+                    help="a real session recording to open (e.g. recordings/pilot/P01.rrd); default: a short demo session")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "P01.rrd"
-        demo_session(path, episodes=1)
+        if args.rrd:
+            shutil.copy(args.rrd, path)
+        else:
+            demo_session(path, episodes=1)
         reports = viewer_check(path, screenshot_dir=tmp)
         failed = {v: r for v, r in reports.items() if r}
         args.out.parent.mkdir(parents=True, exist_ok=True)

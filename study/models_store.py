@@ -42,6 +42,13 @@ def ensure_trained(task: str, methods: list[str], preset: str, root: Path = CHEC
             continue
         print(f"{task}/{method}: no finished '{preset}' checkpoint; training it now")
         data = root.parent / "data" / task  # checkpoints/ and data/ live side by side
+        if not data.exists():
+            from leapt.presets import train_preset
+            from study.collect import collect_dataset
+
+            episodes = train_preset(task, preset).episodes
+            print(f"no dataset at {data}: collecting {episodes} random-action episodes of {task} first")
+            collect_dataset(task, episodes, 0, data)
         args = argparse.Namespace(task=task, method=method, preset=preset, data=str(data), out=str(root / task),
                                   seed=0, epochs=None, no_resume=False, threads=1)
         train_command.run(args)
