@@ -67,6 +67,7 @@ def samples(model, pt, ds, episodes, clf, n: int) -> None:
     T = ds.T
     share = np.zeros(T)
     kinds = np.zeros(T)
+    kl = np.zeros(T)
     for e in episodes:
         live = LiveBelief(model, pt, n=n, seed=int(e), track_human=False)
         for t in range(T):
@@ -75,10 +76,17 @@ def samples(model, pt, ds, episodes, clf, n: int) -> None:
             ok = ds.arrays["robot_belief"][e, t] > 0
             share[t] += ok[pred].mean()
             kinds[t] += len(set(pred.tolist()))
+            h = np.bincount(pred, minlength=len(ok)) / n + 1e-3
+            h /= h.sum()
+            b = ds.arrays["robot_belief"][e, t].astype(float) + 1e-3
+            b /= b.sum()
+            kl[t] += float((h * np.log(h / b)).sum())
     share /= len(episodes)
     kinds /= len(episodes)
+    kl /= len(episodes)
     print("  prior samples, share consistent with the robot's belief per t: " + " ".join(f"{x:.2f}" for x in share))
     print("  distinct classes among samples per t:                         " + " ".join(f"{x:.1f}" for x in kinds))
+    print("  KL(samples || robot belief) per t (eps 1e-3):                  " + " ".join(f"{x:.2f}" for x in kl))
     truth_k = np.array([[int((ds.arrays["robot_belief"][e, t] > 0).sum()) for t in range(T)] for e in episodes]).mean(0)
     print("  ground-truth number of consistent classes per t:              " + " ".join(f"{x:.1f}" for x in truth_k))
 

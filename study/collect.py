@@ -6,28 +6,17 @@ actions and queries with honest answers. Stored with `leapt.dataset_io` (loadabl
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-import study
 from leapt.dataset_io import Dataset, save_dataset
+from leapt.train import code_version
 from study.tasks import make_task
 
 #: The paper's dataset sizes: (episodes, T).
 DEFAULT_EPISODES = {"fetch_tool": 100, "table_assembly": 300, "false_belief": 30}
-
-
-def code_version() -> str:
-    """Package version plus the git commit when run from a checkout."""
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        sha = ""
-    return f"{study.__version__}+{sha}" if sha else study.__version__
 
 
 def episode_seed(seed: int, episode: int) -> int:

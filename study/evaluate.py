@@ -28,7 +28,9 @@ Beside every KL are ``*_distinct`` (classes the N samples cover) and ``*_consist
 classes the target allows). False-Belief adds ``fb_accuracy`` (argmax of the belief-PT histogram
 vs argmax of ``truth.human_belief``) and ``fb_cond_accuracy`` (per human stream: its belief side
 vs the side the conditional truth p_{B|r} gives for its robot particle). The pseudo-method
-``bayes_limit`` holds the expected KL of an exact sampler, (K_support − 1) / (2N).
+``bayes_limit`` holds the expected KL of an exact sampler, (K_support − 1) / (2N) (for
+``belief_pt_true``: KL(s_ε(p_B) ‖ s_ε(truth.human_belief)), the best a robot with its information
+can do); ``instrument`` holds the classifiers' accuracy on the step's true renders.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ FIELDS = ("task", "condition", "method", "episode", "step", "measure", "value")
 KL_MEASURES = ("robot_belief", "visual_pt", "belief_pt")
 EXTRA_KL = ("belief_pt_true", "belief_pt_cond")
 LIMIT = "bayes_limit"
+INSTRUMENT = "instrument"  # the classifiers on the true renders
 EGO_IMAGE = "robot_image"  # the ego image name d_chi predicts
 
 
@@ -301,6 +304,10 @@ def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods:
             row(LIMIT, t, f"{measure}_kl", metrics.expected_sampling_kl(int((tg[measure] > 0).sum()), n))
         row(LIMIT, t, "belief_pt_true_kl", metrics.kl(metrics.smooth(tg["belief_pt"]), tr.human_belief))
         row(LIMIT, t, "belief_pt_cond_kl", 0.0)
+        # the instrument on the true renders of this step (must be right, else the KLs measure c)
+        row(INSTRUMENT, t, "world_accuracy", float(classifiers["world"].predict(rec.step.images["world"][None])[0] == tr.label))
+        if visible:
+            row(INSTRUMENT, t, "ego_accuracy", float(classifiers["ego"].predict(rec.step.images["human"][None])[0] == tr.label))
     for i, (m, lb) in enumerate(methods.items()):
         t0 = time.perf_counter()
         lb.reset(seed=int(np.random.SeedSequence([seed, TASKS.index(name), episode, i]).generate_state(1)[0]))
@@ -312,7 +319,7 @@ def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods:
             belief_img = _images(lb.predict_human_belief(n))
             human = classifiers["world"].predict(belief_img)
             tg = targets(hyp, k)
-            labels = {"robot_belief": (robot, np.asarray(tr.robot_belief, float)), "belief_pt": (human, np.asarray(tr.human_belief, float))}
+            labels = {"robot_belief": (robot, np.asarray(tr.robot_belief, float)), "belief_pt": (human, tg["belief_pt"])}
             if tr.visible["human"]:
                 labels["visual_pt"] = (classifiers["ego"].predict(views_img), tg["visual_pt"])
             for measure, (lab, p) in labels.items():
@@ -463,6 +470,13 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
         d = diag.groupby(["task", "measure", "method"])["value"].mean().unstack()
         lines += ["## Diagnostics (mean over steps and episodes)", "",
                   _md(d[[m for m in cfg.methods if m in d.columns]].reset_index()), ""]
+        per = diag.groupby(["task", "measure", "step", "method"])["value"].mean().unstack()
+        lines += ["## Diagnostics per step", "",
+                  _md(per[[m for m in cfg.methods if m in per.columns]].reset_index()), ""]
+    ins = df[df.method == INSTRUMENT]
+    if len(ins):
+        acc = ins.groupby(["task", "measure"])["value"].agg(["mean", "count"]).reset_index()
+        lines += ["## Instrument: classifier accuracy on the true renders of the test steps", "", _md(acc), ""]
     fb = df[df.measure.isin(["fb_accuracy", "fb_cond_accuracy"])]
     if len(fb):
         last = fb[fb.step == fb.step.max()]
@@ -475,8 +489,8 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
 def _md(df: Any) -> str:
     cols = list(df.columns)
     out = ["| " + " | ".join(str(c) for c in cols) + " |", "|" + " --- |" * len(cols)]
-    for _, r in df.iterrows():
-        out.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values) + " |")
+    for r in df.itertuples(index=False):
+        out.append("| " + " | ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r) + " |")
     return "\n".join(out)
 
 
@@ -547,7 +561,7 @@ def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
             ax.set_ylim(bottom=0)
             ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("D_KL(p̂ ‖ p) per step, mean ± 95% CI over episodes (lower is better)")
+    fig.suptitle("KL(p̂ ‖ p) per step, mean ± 95% CI (lower is better)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

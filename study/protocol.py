@@ -58,8 +58,10 @@ class Protocol:
         return [self.tasks[(index + j) % k] for j in range(k)]
 
     def episode_seeds(self, participant: ParticipantSpec) -> list[int]:
-        """Task seeds of a participant's episodes (the key-log convention: 1000 * seed + e)."""
-        return [1000 * participant.seed + e for e in range(self.episodes_per_task)]
+        """Task seeds of a participant's episodes (the key-log convention of study.dialogue)."""
+        from study.dialogue import episode_seed
+
+        return [episode_seed(participant.seed, e) for e in range(self.episodes_per_task)]
 
 
 class _Checker:

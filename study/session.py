@@ -124,9 +124,9 @@ def run_participant(job: Job, progress: bool = False) -> dict:
     import torch
 
     from leapt.live import LiveBelief
+    from leapt.train import code_version
     from study import metrics
     from study.classifiers import load_or_train_classifier
-    from study.collect import code_version
     from study.models_store import load_task_models
     from study.recording import SessionRecording, dialog_entry, verify_recording
     from study.robot import make_policy
@@ -230,7 +230,7 @@ def run_participant(job: Job, progress: bool = False) -> dict:
 
 # ---- the whole study ---------------------------------------------------------------------------
 def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
-    from study.collect import code_version
+    from leapt.train import code_version
 
     return {
         "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,

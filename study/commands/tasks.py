@@ -36,9 +36,9 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def run_preview(args: argparse.Namespace) -> int:
-    from study.preview import write_preview
-
     from pathlib import Path
+
+    from study.preview import write_preview
 
     if args.task == "all":
         folder = Path(args.out or "docs/img")
