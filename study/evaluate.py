@@ -559,6 +559,9 @@ def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
             if i == 2:
                 ax.set_xlabel("time step t")
             ax.set_ylim(bottom=0)
+            t_max = int(df[df.task == task].step.max())
+            ax.set_xlim(-0.3, t_max + 0.3)
+            ax.set_xticks(range(t_max + 1))
             ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.suptitle("KL(p̂ ‖ p) per step, mean ± 95% CI (lower is better)", fontsize=9)

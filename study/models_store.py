@@ -50,7 +50,7 @@ def ensure_trained(task: str, methods: list[str], preset: str, root: Path = CHEC
             print(f"no dataset at {data}: collecting {episodes} random-action episodes of {task} first")
             collect_dataset(task, episodes, 0, data)
         args = argparse.Namespace(task=task, method=method, preset=preset, data=str(data), out=str(root / task),
-                                  seed=0, epochs=None, no_resume=False, threads=1)
+                                  seed=None, epochs=None, no_resume=False, threads=1)
         train_command.run(args)
 
 

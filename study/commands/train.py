@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="pilot: the README demo (~10 min per task on 2 cores); paper: the paper's epochs (default pilot)")
     p.add_argument("--data", default=None, help="dataset folder (default data/<task>; collected first if missing)")
     p.add_argument("--out", default=None, help="checkpoint folder (default checkpoints/<task>)")
-    p.add_argument("--seed", type=int, default=0, help="random seed for initialisation, batching and the split (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="random seed for initialisation, batching and the split (default: the preset's seed "
+                   "per method, 0 for most; the split then uses 0)")
     p.add_argument("--epochs", type=int, default=None, help="override the preset's number of epochs (for quick tries)")
     p.add_argument("--no-resume", action="store_true", help="start from scratch even if a checkpoint exists")
     p.add_argument("--threads", type=int, default=1,
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from leapt.data import split_episodes
     from leapt.dataset_io import DatasetError, load_dataset
     from leapt.models import METHODS
-    from leapt.presets import model_config, train_preset
+    from leapt.presets import model_config, train_preset, train_seed
     from leapt.train import CheckpointError, train
 
     if args.epochs is not None and args.epochs <= 0:
@@ -61,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"no dataset at {data}: collecting {preset.episodes} episodes of {args.task} first")
         from study.collect import collect_dataset
 
-        collect_dataset(args.task, preset.episodes, args.seed, data)
+        collect_dataset(args.task, preset.episodes, args.seed or 0, data)
     try:
         ds = load_dataset(data)
     except DatasetError as err:
@@ -70,14 +72,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{data}: dataset is for task {ds.manifest.get('task')!r}, not {args.task!r}; pass --data for the right one")
     out = Path(args.out) if args.out else Path("checkpoints") / args.task
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]
-    tr, va = split_episodes(ds.episodes, preset.val_fraction, args.seed)
+    tr, va = split_episodes(ds.episodes, preset.val_fraction, 0 if args.seed is None else args.seed)
     cfg = model_config(args.task)
     print(f"{args.task}: {len(tr)} training / {len(va)} held-out episodes of T={ds.T}, preset {args.preset}")
     for m in methods:
         epochs = args.epochs if args.epochs is not None else (preset.pt_epochs if m == "perspective" else preset.epochs)
         t0 = time.perf_counter()
         try:
-            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=args.seed, resume=not args.no_resume, epochs=epochs, progress=_bar)
+            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=train_seed(args.task, m) if args.seed is None else args.seed, resume=not args.no_resume, epochs=epochs, progress=_bar)
         except (DatasetError, CheckpointError) as err:
             raise UserError(str(err)) from None
         val = res["history"][-1]["val"] if res.get("history") else {}

@@ -19,6 +19,7 @@ TABLE_LIMIT = 0.36  # the robot's reach: |table_x| <= 0.36
 BINS = (("aligned", 0.0, 0.02), ("small", 0.02, 0.08), ("medium", 0.08, 0.16), ("large", 0.16, np.inf))
 BIN_CLASSES = ("left_large", "left_medium", "left_small", "aligned", "right_small", "right_medium", "right_large")
 TABLE_Z, SEATED_Z, BASE_TOP = 0.68, 0.6, 0.3
+MARKER_Z = 0.8  # height of the world-view markers (above the backdrop at MARKER_Z - 0.1)
 AGENT_Y = {"robot": 0.8, "human": -0.8}
 AGENT_Z_RANGE = (0.38, 1.35)
 AGENT_X_RANGE = (-0.45, 0.45)
@@ -75,21 +76,26 @@ class TableAssembly(Task):
             scene.box_geom("base", f"0 0 {BASE_TOP / 2}", f"0.4 0.2 {BASE_TOP / 2}", base, group=0),
             scene.box_geom("wall", "0 -2.2 1.2", "3 0.02 1.2", "0.82 0.84 0.88 1", group=0),
             scene.box_geom("wall2", "0 2.2 1.2", "3 0.02 1.2", "0.86 0.82 0.78 1", group=0),
+            # The task-complete view is a schematic seen from above: a backdrop that fills the
+            # frame, the peg as a red bar (upper half) and the hole as a blue bar (lower half), so
+            # their horizontal offset is d. Only the world camera draws these markers.
+            scene.box_geom("world_backdrop", f"0 0 {MARKER_Z - 0.1}", "0.6 0.6 0.003", "0.55 0.55 0.58 1",
+                           group=scene.GROUP_WORLD_MARKER),
             scene.fixed_camera("world", np.array([0.0, -0.001, 1.45]), np.array([0.0, 0.0, 0.3]), 0.9,
                                 orthographic=True),
         ]
         hole = f"""<body name="hole" mocap="true" pos="0 0 -20">
               {scene.box_geom("socket", "0 0 0.025", "0.035 0.035 0.025", "0.1 0.2 0.85 1")}
               {scene.box_geom("socket_mouth", "0 0 0.051", "0.018 0.018 0.001", "0.02 0.02 0.05 1")}
-              {scene.box_geom("hole_marker", "0 0 0.06", "0.05 0.05 0.002", "0.1 0.2 0.85 1",
-                              group=scene.GROUP_WORLD_MARKER)}
+              {scene.box_geom("hole_marker", f"0 -0.2 {MARKER_Z - BASE_TOP}", "0.04 0.2 0.003",
+                              "0.1 0.2 0.85 1", group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         table = f"""<body name="table" mocap="true" pos="0 0 -20">
               {scene.box_geom("tabletop", "0 0 0", "0.45 0.44 0.02", wood, group=scene.GROUP_OCCLUDER)}
               <geom name="peg" type="cylinder" fromto="0 0 -0.02 0 0 -0.24" size="0.03"
                     rgba="0.9 0.15 0.1 1" group="1" contype="0" conaffinity="0"/>
-              <geom name="peg_marker" type="cylinder" pos="0 0 0.03" size="0.045 0.002"
-                    rgba="0.95 0.15 0.1 1" group="{scene.GROUP_WORLD_MARKER}" contype="0" conaffinity="0"/>
+              {scene.box_geom("peg_marker", f"0 0.2 {MARKER_Z - TABLE_Z}", "0.04 0.2 0.003",
+                              "0.95 0.15 0.1 1", group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
 
