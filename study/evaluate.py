@@ -352,9 +352,12 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
         from leapt.live import LiveBelief
         from study.models_store import load_task_models
 
+        times = checkpoint_times(EvalConfig(tasks=(task_name,), checkpoints=cfg.checkpoints))[task_name]
         models = load_task_models(task_name, list(cfg.methods), task.modality_specs(), cfg.checkpoints)
+        make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
         return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles) for m in cfg.methods}
 
+    make.loaded = {}  # type: ignore[attr-defined]
     return make
 
 
@@ -432,7 +435,7 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     (out / "summary.md").write_text(summary, encoding="utf-8")
     meta = {"tasks": list(cfg.tasks), "methods": list(cfg.methods), "episodes": cfg.episodes,
             "particles": cfg.particles, "seed": cfg.seed, "eps": metrics.EPS,
-            "checkpoints": str(cfg.checkpoints), "checkpoint_mtimes": checkpoint_times(cfg),
+            "checkpoints": str(cfg.checkpoints), "checkpoints_loaded": getattr(method_factory, "loaded", {}),
             "seconds_per_episode": {t: {m: float(np.mean(v)) for m, v in d.items()} for t, d in seconds.items()},
             "figures": [str(p) for p in written]}
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
