@@ -237,11 +237,13 @@ def _run_settings(preset: TrainPreset) -> dict:
 
 
 class _NoBar:
+    """The progress bar used when the caller gives none: it shows nothing."""
+
     def update(self, n: int) -> None:
-        pass
+        """Ignore progress."""
 
     def set_postfix(self, *args, **kwargs) -> None:
-        pass
+        """Ignore the losses shown beside the bar."""
 
     def close(self) -> None:
-        pass
+        """Nothing to close."""
