@@ -157,7 +157,9 @@ def run_participant(job: Job, progress: bool = False) -> dict:
         k = len(task.label_classes)
         policy = make_policy(task, **protocol.robot.get(task_name, {}))
         participant = make_participant(protocol, spec, task_name)
-        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles) for m in protocol.methods}
+        # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
+        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True)
+                 for m in protocol.methods}
         ego_name = "robot_image"
         for episode, seed in enumerate(protocol.episode_seeds(spec)):
             step = task.reset(seed)
