@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,15 +25,27 @@ def episode_seed(seed: int, episode: int) -> int:
     return 1000 * seed + episode
 
 
-def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
-                         seed: int) -> list[dict]:
-    """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`ROW_FIELDS`.
+@dataclass(frozen=True)
+class DialogueStep:
+    """One step of an episode and the exchange that led to it (none at the reset step)."""
 
-    ``response_time`` and ``honest_answer`` are None on steps where the robot asks nothing.
+    step: Any  # study.tasks.Step
+    query: str | None  # None at reset; "none" when the robot asked nothing
+    action: str | None
+    response_time: float | None
+    honest_answer: str | None
+
+
+def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
+                   seed: int) -> Iterator[DialogueStep]:
+    """The steps of one episode of ``task`` (reset with ``seed``), the reset step first.
+
+    Per step the policy picks (action, query); if it asks, the task builds the human seat's
+    prompt and the participant answers; the task steps with that answer.
     """
     step = task.reset(seed=seed)
     policy.reset()
-    rows: list[dict] = []
+    yield DialogueStep(step, None, None, None, None)
     while not step.done:
         action, query = policy.act(step)
         rt: float | None = None
@@ -43,10 +56,19 @@ def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participan
             response = participant.answer(prompt)
             answer, rt, honest = response.symbol, response.response_time, prompt.honest_answer
         step = task.step(action, query=query, answer=answer)
-        rows.append({"participant": participant.participant_id, "task": task.name,
-                     "episode": episode, "step": step.t, "query": query, "answer": step.message,
-                     "response_time": rt, "honest_answer": honest, "robot_action": action})
-    return rows
+        yield DialogueStep(step, query, action, rt, honest)
+
+
+def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
+                         seed: int) -> list[dict]:
+    """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`ROW_FIELDS`.
+
+    ``response_time`` and ``honest_answer`` are None on steps where the robot asks nothing.
+    """
+    return [{"participant": participant.participant_id, "task": task.name, "episode": episode,
+             "step": d.step.t, "query": d.query, "answer": d.step.message, "response_time": d.response_time,
+             "honest_answer": d.honest_answer, "robot_action": d.action}
+            for d in dialogue_steps(task, policy, participant, episode, seed) if d.query is not None]
 
 
 def write_rows(path: str | os.PathLike[str], rows: Iterable[dict]) -> None:

@@ -64,9 +64,9 @@ def check_keylogs(protocol: Protocol) -> None:
                 problems.append("it was recorded under another version of the protocol (checksum differs)")
             if h.participant != spec.id:
                 problems.append(f"it belongs to participant {h.participant!r}")
-            if list(h.seeds.get("episodes", [])) != protocol.episode_seeds(spec)[: len(h.seeds.get("episodes", []))] \
-                    or len(h.seeds.get("episodes", [])) < protocol.episode_seeds(spec).__len__():
-                problems.append(f"its episode seeds {h.seeds.get('episodes')} are not the protocol's {protocol.episode_seeds(spec)}")
+            wanted, recorded = protocol.episode_seeds(spec), list(h.seeds.get("episodes", []))
+            if recorded[: len(wanted)] != wanted:  # a log may hold more episodes than the protocol runs
+                problems.append(f"its episode seeds {recorded} do not start with the protocol's {wanted}")
             if problems:
                 raise UserError(f"{path}: key log of {spec.id} for {task} does not fit {protocol.path}: "
                                 f"{'; '.join(problems)}; re-record it or fix the protocol")
@@ -119,15 +119,56 @@ class Job:
     seed: int | None = None  # overrides the protocol's study.seed (model sampling seeds)
 
 
+_RESOURCES: dict[tuple, tuple] = {}  # per worker process: (task, methods, checkpoints) -> loaded
+
+
+def _task_resources(task, methods: tuple[str, ...], checkpoints: str) -> tuple:
+    """A task's trained models and world classifier, loaded once per worker process (a worker
+    runs several participants; the checkpoints do not change during a study)."""
+    from study.classifiers import load_or_train_classifier
+    from study.models_store import load_task_models
+
+    key = (task.name, methods, checkpoints)
+    if key not in _RESOURCES:
+        models = load_task_models(task.name, list(methods), task.modality_specs(), Path(checkpoints))
+        clf = load_or_train_classifier(task.name, "world", root=Path(checkpoints) / "classifiers")
+        _RESOURCES[key] = (models, clf)
+    return _RESOURCES[key]
+
+
+def measure_step(lives: dict, arrays: dict, truth, clf, views: int) -> tuple[dict, dict]:
+    """Update every method's belief with one step and score it.
+
+    Returns, per method, what the recording shows (belief histograms and sampled human views) and
+    the measures: KL of the robot's and of the predicted human's belief against the Bayes
+    posterior of what the participant has communicated (`truth.robot_belief`), and the share of
+    human-belief samples consistent with it.
+    """
+    from study import metrics
+
+    k = len(truth.classes)
+    target = truth.robot_belief
+    beliefs, values = {}, {}
+    for m, lb in lives.items():
+        lb.observe(arrays)
+        robot_labels = clf.predict(np.asarray(lb.sample_world()["world_image"]))
+        human_labels = clf.predict(np.asarray(lb.predict_human_belief()["world_image"]))
+        human_views = np.asarray(lb.predict_human_view(arrays["human_pose"], n=views)["robot_image"])
+        p_robot, p_human = metrics.histogram(robot_labels, k), metrics.histogram(human_labels, k)
+        values[m] = {"robot_belief_kl": metrics.kl(p_robot, target),
+                     "human_belief_kl": metrics.kl(p_human, target),
+                     "human_belief_consistent": metrics.consistent_share(human_labels, target)}
+        beliefs[m] = {"robot_belief": p_robot, "human_belief": p_human, "human_views": human_views}
+    return beliefs, values
+
+
 def run_participant(job: Job, progress: bool = False) -> dict:
     """Run one participant end to end; returns a summary (rows written, seconds, rerun cost)."""
     import torch
 
     from leapt.live import LiveBelief
     from leapt.train import code_version
-    from study import metrics
-    from study.classifiers import load_or_train_classifier
-    from study.models_store import load_task_models
+    from study.dialogue import dialogue_steps
     from study.recording import SessionRecording, dialog_entry, verify_recording
     from study.robot import make_policy
     from study.tasks import make_task
@@ -152,62 +193,34 @@ def run_participant(job: Job, progress: bool = False) -> dict:
     written = []
     for task_name in order:
         task = make_task(task_name)
-        models = load_task_models(task_name, list(protocol.methods), task.modality_specs(), Path(job.checkpoints))
-        clf = load_or_train_classifier(task_name, "world", root=Path(job.checkpoints) / "classifiers")
-        k = len(task.label_classes)
+        models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
         policy = make_policy(task, **protocol.robot.get(task_name, {}))
         participant = make_participant(protocol, spec, task_name)
         # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
         lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True)
                  for m in protocol.methods}
-        ego_name = "robot_image"
         for episode, seed in enumerate(protocol.episode_seeds(spec)):
-            step = task.reset(seed)
-            policy.reset()
             study_seed = protocol.seed if job.seed is None else job.seed
             for i, lb in enumerate(lives.values()):
                 lb.reset(seed=int(np.random.SeedSequence([study_seed, spec.seed, episode, i]).generate_state(1)[0]))
             rows: list[dict] = []
-            dialog = None
-            while True:
-                arrays = task.step_arrays(step)
-                truth = step.truth
-                # The human-study ground truth: what the participant has communicated so far.
-                target = truth.robot_belief
-                beliefs, kls = {}, {"robot_belief": {}, "human_belief": {}}
-                for m, lb in lives.items():
-                    lb.observe(arrays)
-                    robot_labels = clf.predict(np.asarray(lb.sample_world()["world_image"]))
-                    human_labels = clf.predict(np.asarray(lb.predict_human_belief()["world_image"]))
-                    views = np.asarray(lb.predict_human_view(arrays["human_pose"], n=min(8, protocol.particles))[ego_name])
-                    p_robot = metrics.histogram(robot_labels, k)
-                    p_human = metrics.histogram(human_labels, k)
-                    values = {"robot_belief_kl": metrics.kl(p_robot, truth.robot_belief),
-                              "human_belief_kl": metrics.kl(p_human, target),
-                              "human_belief_consistent": metrics.consistent_share(human_labels, target)}
-                    kls["robot_belief"][m] = values["robot_belief_kl"]
-                    kls["human_belief"][m] = values["human_belief_kl"]
-                    beliefs[m] = {"robot_belief": p_robot, "human_belief": p_human, "human_views": views}
+            for d in dialogue_steps(task, policy, participant, episode, seed):
+                step = d.step
+                if d.query is not None:
+                    session_time += STEP_SECONDS + (d.response_time or 0.0)
+                dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message],
+                                       d.response_time) if d.query not in (None, "none") else None)
+                beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles))
+                for m in lives:
                     for measure in MEASURES:
                         rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
                                      "method": m, "episode": episode, "step": step.t, "measure": measure,
-                                     "value": _fmt(values[measure])})
+                                     "value": _fmt(values[m][measure])})
+                kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
                 t0 = time.perf_counter()
                 rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
                              session_time=session_time)
                 rerun_s += time.perf_counter() - t0
-                if step.done:
-                    break
-                action, query = policy.act(step)
-                answer, rt = None, None
-                if query != "none":
-                    prompt = task.prompt(query, episode=episode)
-                    response = participant.answer(prompt)
-                    answer, rt = response.symbol, response.response_time
-                step = task.step(action, query, answer)
-                session_time += STEP_SECONDS + (rt or 0.0)
-                dialog = (dialog_entry(task.vocab.query_text[query], task.vocab.answer_label[step.message], rt)
-                          if query != "none" else None)
             key = (task_name, episode)
             as_text = [{f: str(r[f]) for f in RESULT_FIELDS} for r in rows]
             if key in stored:
