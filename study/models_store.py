@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,24 +33,14 @@ def _finished(path: Path, task: str, method: str, preset: str) -> bool:
 
 
 def ensure_trained(task: str, methods: list[str], preset: str, root: Path = CHECKPOINTS) -> None:
-    """Train (or finish training) every model of `task` that has no finished `preset` checkpoint."""
-    from study.commands import train as train_command
+    """Train (or finish training) every model of `task` that has no finished `preset` checkpoint;
+    the dataset (`data/` beside `root`) is collected first if missing."""
+    from study.training import train_task_models
 
-    for method in [*methods, "perspective"]:
-        if _finished(checkpoint_path(task, method, root), task, method, preset):
-            continue
-        print(f"{task}/{method}: no finished '{preset}' checkpoint; training it now")
-        data = root.parent / "data" / task  # checkpoints/ and data/ live side by side
-        if not data.exists():
-            from leapt.presets import train_preset
-            from study.collect import collect_dataset
-
-            episodes = train_preset(task, preset).episodes
-            print(f"no dataset at {data}: collecting {episodes} random-action episodes of {task} first")
-            collect_dataset(task, episodes, 0, data)
-        args = argparse.Namespace(task=task, method=method, preset=preset, data=str(data), out=str(root / task),
-                                  seed=None, epochs=None, no_resume=False, threads=1)
-        train_command.run(args)
+    missing = [m for m in [*methods, "perspective"] if not _finished(checkpoint_path(task, m, root), task, m, preset)]
+    if missing:
+        print(f"{task}: no finished '{preset}' checkpoint for {', '.join(missing)}; training now")
+        train_task_models(task, missing, preset, root.parent / "data" / task, root / task)
 
 
 def load_task_models(task: str, methods: list[str], specs, root: Path = CHECKPOINTS) -> TaskModels:

@@ -8,18 +8,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from study.robot import make_policy
 from study.tasks import CAMERAS, Step, Task, make_task
 
 SCALE = 3
 TEXT_W = 640
-
-
-def _ta_action(message: str) -> str:
-    if message.startswith("right"):
-        return "table_right"
-    if message.startswith("left"):
-        return "table_left"
-    return "push_down" if message == "aligned" else "idle"
 
 
 def demo_episode(task: Task, seed: int) -> Iterator[Step]:
@@ -33,9 +26,9 @@ def demo_episode(task: Task, seed: int) -> Iterator[Step]:
     elif task.name == "table_assembly":
         step = task.reset(seed, hole=9, table_x=-0.12, human=(0.0, 0.45), robot=(0.0, 1.25))
         yield step
+        policy = make_policy(task)  # the robot of the study sessions, with honest answers
         for _ in range(task.T - 1):
-            answer = task.honest_answer("where")  # the robot hears the answer, then moves
-            step = task.step(_ta_action(answer), "where", answer)
+            step = task.step(*policy.act(step))
             yield step
     else:
         step = task.reset(seed, drill_box="red", red_side=0, switch_at=2)

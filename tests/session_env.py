@@ -3,13 +3,12 @@ and classifiers, all in a temporary folder (the real pipeline, just fewer steps)
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from study.classifiers import TrainConfig, checkpoint_path, train_classifier
 from study.collect import collect_dataset
-from study.commands import train as train_command
 from study.protocol import METHODS
+from study.training import train_task_models
 
 TASKS = ("fetch_tool", "table_assembly")
 
@@ -19,10 +18,8 @@ def build_env(root: Path) -> Path:
     ckpt = root / "checkpoints"
     for task in TASKS:
         collect_dataset(task, episodes=6, seed=3, out_dir=root / "data" / task, progress=False)
-        for method in [*METHODS, "perspective"]:
-            args = argparse.Namespace(task=task, method=method, preset="pilot", data=str(root / "data" / task),
-                                      out=str(ckpt / task), seed=0, epochs=1, no_resume=True, threads=1)
-            train_command.run(args)
+        train_task_models(task, [*METHODS, "perspective"], "pilot", root / "data" / task, ckpt / task,
+                          seed=0, epochs=1, resume=False, collect_if_missing=False)
         clf = train_classifier(task, "world", seed=0, config=TrainConfig(n_train_per_class=12, n_test_per_class=4, epochs=2))
         clf.save(checkpoint_path(task, "world", ckpt / "classifiers"))
     return ckpt

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from study.errors import UserError
@@ -36,54 +35,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _bar(total: int, desc: str):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, dynamic_ncols=True, leave=True)
-
-
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from leapt.data import split_episodes
-    from leapt.dataset_io import DatasetError, load_dataset
     from leapt.models import METHODS
-    from leapt.presets import model_config, train_preset, train_seed
-    from leapt.train import CheckpointError, train
+    from study.training import train_task_models
 
     if args.epochs is not None and args.epochs <= 0:
         raise UserError(f"--epochs must be positive, got {args.epochs}")
     if args.threads:
         torch.set_num_threads(args.threads)
-    preset = train_preset(args.task, args.preset)
     data = Path(args.data) if args.data else Path("data") / args.task
-    if not data.exists():
-        if args.data:
-            raise UserError(f"{data}: no such dataset folder; collect one with `leapt-study collect --task {args.task} --out {data}`")
-        print(f"no dataset at {data}: collecting {preset.episodes} episodes of {args.task} first")
-        from study.collect import collect_dataset
-
-        collect_dataset(args.task, preset.episodes, args.seed or 0, data)
-    try:
-        ds = load_dataset(data)
-    except DatasetError as err:
-        raise UserError(str(err)) from None
-    if ds.manifest.get("task") != args.task:
-        raise UserError(f"{data}: dataset is for task {ds.manifest.get('task')!r}, not {args.task!r}; pass --data for the right one")
     out = Path(args.out) if args.out else Path("checkpoints") / args.task
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]
-    tr, va = split_episodes(ds.episodes, preset.val_fraction, 0 if args.seed is None else args.seed)
-    cfg = model_config(args.task)
-    print(f"{args.task}: {len(tr)} training / {len(va)} held-out episodes of T={ds.T}, preset {args.preset}")
-    for m in methods:
-        epochs = args.epochs if args.epochs is not None else (preset.pt_epochs if m == "perspective" else preset.epochs)
-        t0 = time.perf_counter()
-        try:
-            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=train_seed(args.task, m) if args.seed is None else args.seed, resume=not args.no_resume, epochs=epochs, progress=_bar)
-        except (DatasetError, CheckpointError) as err:
-            raise UserError(str(err)) from None
-        val = res["history"][-1]["val"] if res.get("history") else {}
-        shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
-        done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
-        print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
+    # An explicit --data must exist; the default folder is collected when missing.
+    train_task_models(args.task, methods, args.preset, data, out, seed=args.seed, epochs=args.epochs,
+                      resume=not args.no_resume, collect_if_missing=args.data is None)
     return 0

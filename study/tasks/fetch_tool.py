@@ -7,6 +7,8 @@ does so that the perspective-taking model sees the screen from there).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from study.tasks import scene
@@ -161,9 +163,16 @@ class FetchTool(Task):
             self.place_agent(agent, eye, target)
 
     def visible_target(self) -> tuple[str, ...]:
-        tool = TOOLS[self.instruction]
-        body = self.model.body(f"icon_{tool}").id
-        return tuple(self.model.geom(i).name for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == body)
+        return self._icon_geoms[self.instruction]
+
+    @functools.cached_property
+    def _icon_geoms(self) -> list[tuple[str, ...]]:
+        """Names of each tool's screen-icon geoms (looked up once, used at every step)."""
+        out = []
+        for tool in TOOLS:
+            body = self.model.body(f"icon_{tool}").id
+            out.append(tuple(self.model.geom(i).name for i in range(self.model.ngeom) if self.model.geom_bodyid[i] == body))
+        return out
 
     # ---- dialogue -------------------------------------------------------------------------
     def honest_answer(self, query: str) -> str:
