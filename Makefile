@@ -1,9 +1,14 @@
-# The two entry points of the README. Each makes the local virtual environment it needs.
+# The two entry points of the README (demo, test). Each makes the local virtual environment it needs.
 PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
+MODELS := models/pilot
+TASKS := fetch_tool table_assembly false_belief
+# `make models` retrains from scratch; `make models TRAIN_FLAGS=` resumes interrupted runs instead.
+TRAIN_FLAGS ?= --no-resume
+export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint previews
+.PHONY: demo test lint previews models
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -11,14 +16,28 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The pilot study on the shipped models (nothing is trained); prints where the recordings and the
+# report are and the command that opens them in the viewer.
 demo: $(STAMP)
-	$(VENV)/bin/leapt-study run protocols/pilot.toml
+	$(VENV)/bin/leapt-study run protocols/pilot.toml --models $(MODELS)
 
 test: $(STAMP)
-	$(VENV)/bin/pytest
+	$(VENV)/bin/pytest -rs
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 previews: $(STAMP)
 	$(VENV)/bin/leapt-study tasks preview --task all
+
+# Retrain every shipped model with the pilot preset's fixed seeds, then rewrite models/pilot
+# (weights and sidecars). Datasets and training checkpoints go to the ignored data/ and checkpoints/.
+models: $(STAMP)
+	# classifiers first: `train` ends with a check table that reads the posterior reconstructions with them
+	$(VENV)/bin/leapt-study classifiers train --task all --out checkpoints/classifiers --quiet
+	set -e; for t in $(TASKS); do \
+	  $(VENV)/bin/leapt-study collect --task $$t --seed 0 --out data/$$t; \
+	  $(VENV)/bin/leapt-study train --preset pilot --task $$t --data data/$$t --out checkpoints/$$t $(TRAIN_FLAGS); \
+	done
+	$(VENV)/bin/leapt-study models export --from checkpoints --out $(MODELS) --task all
+	$(VENV)/bin/leapt-study models verify --models $(MODELS)

@@ -37,7 +37,8 @@ def main() -> None:
     ap.add_argument("--task", default="all", choices=[*TASKS, "all"])
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--particles", type=int, default=100)
-    ap.add_argument("--checkpoints", default="checkpoints")
+    ap.add_argument("--models", "--checkpoints", dest="checkpoints", default="models/pilot",
+                    help="models folder: shipped (default models/pilot) or a raw checkpoints/ folder")
     args = ap.parse_args()
     torch.set_num_threads(1)
     tasks = TASKS if args.task == "all" else (args.task,)

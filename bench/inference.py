@@ -1,11 +1,11 @@
 """Latency of one live step for all four methods together, N particles (SPEC §8: <= 50 ms at N=32).
 
-    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--ckpt checkpoints/<task>]
+    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--models models/pilot]
 
 Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
-human inference) plus ``sample_world`` and ``predict_human_view``. Trained checkpoints are used
-when present (the latency does not depend on the weights). One thread; the PT mode is timed in
+human inference) plus ``sample_world`` and ``predict_human_view``. The shipped models (or
+``--models DIR``, also a raw checkpoints/ folder) are used when present (the latency does not depend on the weights). One thread; the PT mode is timed in
 fp32 and with bf16 autocast.
 """
 
@@ -26,7 +26,7 @@ from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.live import LiveBelief  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
 from leapt.presets import model_config  # noqa: E402
-from leapt.train import build_module, load_checkpoint  # noqa: E402
+from leapt.train import build_module  # noqa: E402
 
 
 def dataset(task: str):
@@ -38,10 +38,12 @@ def dataset(task: str):
     return make_dataset(episodes=8, T=5, seed=0), "synthetic"
 
 
-def load(task: str, method: str, ckpt: Path, specs):
-    p = ckpt / f"{method}.pt"
-    if p.exists():
-        return load_checkpoint(p, task=task, method=method)[0]
+def load(task: str, method: str, models: Path, specs):
+    from study import shipped
+    from study.models_store import load_module
+
+    if (models / task / f"{method}.pt").exists() or shipped.sidecar_path(models, task, method).exists():
+        return load_module(task, method, None, models)[0]
     torch.manual_seed(0)
     return build_module(method, specs, model_config(task)).eval()
 
@@ -51,12 +53,13 @@ def main() -> None:
     ap.add_argument("--task", default="fetch_tool")
     ap.add_argument("--n", type=int, default=32)
     ap.add_argument("--episodes", type=int, default=6)
-    ap.add_argument("--ckpt", default=None)
+    ap.add_argument("--models", "--ckpt", dest="models", default="models/pilot",
+                    help="models folder: shipped (default models/pilot) or a raw checkpoints/ folder")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the CPU has 2 cores, shared)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ds, src = dataset(args.task)
-    ckpt = Path(args.ckpt or f"checkpoints/{args.task}")
+    ckpt = Path(args.models)
     pt = load(args.task, "perspective", ckpt, ds.specs)
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
     T = ds.T

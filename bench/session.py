@@ -3,8 +3,8 @@
 
     .venv/bin/python bench/session.py [--protocol protocols/pilot.toml] [--jobs 2]
 
-Runs the whole protocol afresh into a temporary folder (models must be trained already: run
-`leapt-study run protocols/pilot.toml` once first), then prints the figures.
+Runs the whole protocol afresh into a temporary folder on the shipped models (models/pilot;
+`--models DIR` for another set), then prints the figures.
 """
 
 from __future__ import annotations
@@ -24,10 +24,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--protocol", default="protocols/pilot.toml", help="protocol to run (default pilot)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel participants (default 2)")
+    ap.add_argument("--models", default="models/pilot", help="models folder (default models/pilot)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        out = run_study(args.protocol, os.path.join(tmp, "study"), jobs=args.jobs, fresh=True, report=True)
+        out = run_study(args.protocol, os.path.join(tmp, "study"), jobs=args.jobs, fresh=True, report=True,
+                        checkpoints=args.models)
         total = time.perf_counter() - t0
         timing = json.loads((out / "timing.json").read_text())
     share = 100 * timing["rerun_s"] / timing["participant_work_s"]

@@ -101,6 +101,29 @@ def save_dataset(ds: Dataset, out_dir: str | Path) -> Path:
     return out
 
 
+def _manifest_specs(mpath: Path, manifest: dict) -> list[ModalitySpec]:
+    """The manifest's `modalities`; a one-sentence DatasetError naming the field when it is
+    missing or malformed."""
+    fix = "re-run `leapt-study collect`"
+    mods = manifest.get("modalities")
+    if not isinstance(mods, list) or not mods:
+        got = "missing" if "modalities" not in manifest else f"{type(mods).__name__} {str(mods)[:40]!r}"
+        raise DatasetError(f"{mpath}: field `modalities` is {got}, not a non-empty list of modality specs; {fix}")
+    specs = []
+    for i, d in enumerate(mods):
+        try:
+            if not isinstance(d, dict):
+                raise TypeError(f"a {type(d).__name__}, not an object")
+            if not isinstance(d.get("name"), str) or not isinstance(d.get("shape"), list) or \
+                    not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in d["shape"]):
+                raise TypeError("needs a string `name` and a `shape` list of sizes")
+            specs.append(ModalitySpec.from_dict(d))
+        except (KeyError, TypeError, ValueError) as err:
+            reason = f"lacks {err}" if isinstance(err, KeyError) else str(err)
+            raise DatasetError(f"{mpath}: field `modalities[{i}]` is not a modality spec ({reason}); {fix}") from None
+    return specs
+
+
 def load_dataset(path: str | Path, *, verify: bool = True) -> Dataset:
     """Read a dataset folder written by :func:`save_dataset`; checks format and checksum."""
     folder = Path(path)
@@ -108,12 +131,20 @@ def load_dataset(path: str | Path, *, verify: bool = True) -> Dataset:
     if not mpath.is_file() or not apath.is_file():
         raise DatasetError(f"{folder}: not a dataset folder (needs {MANIFEST_FILE} and {ARRAYS_FILE}); run `leapt-study collect` first")
     try:
-        manifest = json.loads(mpath.read_text())
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise DatasetError(f"{mpath}: manifest is not UTF-8 text (byte {err.start}: {err.reason}); "
+                           "re-run `leapt-study collect`") from None
     except json.JSONDecodeError as err:
         raise DatasetError(f"{mpath}: manifest is not valid JSON ({err}); re-run `leapt-study collect`") from None
+    except OSError as err:
+        raise DatasetError(f"{mpath}: cannot read the manifest ({err.strerror or err}); check its permissions") from None
+    if not isinstance(manifest, dict):
+        raise DatasetError(f"{mpath}: manifest is a JSON {type(manifest).__name__}, not an object with fields "
+                           "`format_version`, `modalities` and `checksum`; re-run `leapt-study collect`")
     if manifest.get("format_version") != FORMAT_VERSION:
         raise DatasetError(f"{mpath}: format_version {manifest.get('format_version')!r}, this code reads {FORMAT_VERSION}; re-collect the dataset")
-    specs = [ModalitySpec.from_dict(d) for d in manifest["modalities"]]
+    specs = _manifest_specs(mpath, manifest)
     try:
         with np.load(apath, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

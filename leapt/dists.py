@@ -38,6 +38,10 @@ class Gaussian:
         """Reparameterised sample."""
         return self.mean + self.std * torch.randn_like(self.mean)
 
+    def sample_with(self, eps: Tensor) -> Tensor:
+        """The sample for fixed standard-normal noise ``eps`` (a particle's identity across steps)."""
+        return self.mean + self.std * eps
+
     def mode(self) -> Tensor:
         return self.mean
 
@@ -77,6 +81,19 @@ class OneHotCategorical:
         idx = torch.multinomial(self.probs.reshape(-1, self.probs.shape[-1]), 1)
         hard = F.one_hot(idx.squeeze(-1), self.probs.shape[-1]).reshape(self.probs.shape).float()
         return (hard + self.probs - self.probs.detach()).flatten(-2)
+
+    def sample_gumbel(self, gumbel: Tensor) -> Tensor:
+        """Gumbel-max sample for fixed noise ``gumbel`` ``[..., groups, classes]``: an exact draw
+        from ``probs`` that, with the same noise at every step, keeps a particle on its code while
+        the probabilities allow it (so a human stream follows one robot hypothesis)."""
+        idx = (self.logp + gumbel).argmax(-1)
+        return F.one_hot(idx, self.probs.shape[-1]).float().flatten(-2)
+
+    @staticmethod
+    def gumbel_noise(shape: tuple[int, ...]) -> Tensor:
+        """Standard Gumbel noise from torch's current random stream."""
+        u = torch.rand(shape).clamp(1e-9, 1 - 1e-9)
+        return -torch.log(-torch.log(u))
 
     def mode(self) -> Tensor:
         hard = F.one_hot(self.probs.argmax(-1), self.probs.shape[-1]).float()

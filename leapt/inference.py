@@ -27,6 +27,11 @@ class GRUInference(nn.Module):
     def init_state(self, batch: int) -> Tensor:
         return torch.zeros(1, batch, self.out_dim)
 
+    @staticmethod
+    def select_state(state: Tensor, idx: Tensor) -> Tensor:
+        """The states of streams ``idx`` (a stream may be taken several times)."""
+        return state[:, idx]
+
     def step(self, e_t: Tensor, state: Tensor) -> tuple[Tensor, Tensor]:
         out, state = self.gru(e_t.float().unsqueeze(1), state)
         return out[:, 0], state
@@ -54,6 +59,11 @@ class TransformerInference(nn.Module):
 
     def init_state(self, batch: int) -> Tensor:
         return torch.zeros(batch, 0, self.inp.in_features)
+
+    @staticmethod
+    def select_state(state: Tensor, idx: Tensor) -> Tensor:
+        """The windows of streams ``idx``."""
+        return state[idx]
 
     def step(self, e_t: Tensor, state: Tensor) -> tuple[Tensor, Tensor]:
         window = torch.cat([state, e_t.float().unsqueeze(1)], 1)
@@ -90,6 +100,11 @@ class CausalBiGRU(nn.Module):
 
     def init_state(self, batch: int) -> tuple[Tensor, Tensor]:
         return torch.zeros(1, batch, self.out_dim // 2), torch.zeros(batch, 0, self.fwd.input_size)
+
+    @staticmethod
+    def select_state(state: tuple[Tensor, Tensor], idx: Tensor) -> tuple[Tensor, Tensor]:
+        """The forward state and window of streams ``idx``."""
+        return state[0][:, idx], state[1][idx]
 
     def step(self, e_t: Tensor, state: tuple[Tensor, Tensor]) -> tuple[Tensor, tuple[Tensor, Tensor]]:
         h, window = state

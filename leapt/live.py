@@ -3,8 +3,9 @@
 ``LiveBelief.observe(step)`` advances the robot's belief (N particles) using steps 1..t only and,
 when a d_chi model and the human's pose are given, the belief perspective-taking streams: one
 simulated human per particle, whose views d_chi renders from that particle's y-hat and whose
-belief the same inference network and prior track. Dialogue and robot actions are common ground,
-so the human streams receive the same message/query/action inputs as the robot.
+belief the same inference network and prior track. By default the human streams receive the
+robot's message/query/action inputs; the caller overrides any of them per step with what the
+human actually perceives (``observe(step, human=...)``; the tasks decide, see docs/MODELS.md).
 
 Sampling uses the object's own random stream, so two objects never disturb each other and the
 same seed gives the same particles.
@@ -32,8 +33,18 @@ class LiveBelief:
     ``n`` particles; ``track_human`` runs belief PT in every step (needs d_chi and the human pose);
     ``bf16`` autocasts the networks (faster convs on AMX CPUs, slightly different samples)."""
 
-    def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0, track_human: bool = True, bf16: bool = False):
+    def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0,
+                 track_human: bool = True, bf16: bool = False, resample_streams: bool = False):
         self.model, self.perspective, self.n, self.seed, self.bf16 = model.eval(), perspective, n, seed, bf16
+        # With a static hidden state (Fetch-Tool: the instruction never changes), a robot particle
+        # whose discrete hypothesis h changes was a wrong hypothesis replaced by another: its
+        # human stream is replaced by the stream of a particle that held the new hypothesis
+        # (particle-filter resampling of the joint particle), so stream i always simulates a
+        # human who has seen particle i's world. Not where actions move the hidden state.
+        self.resample_streams = resample_streams
+        # A deterministic model's N particles are N copies of one latent: compute one, hand out N
+        # (Baseline-D decoded, rendered and tracked the same latent 32 times per step).
+        self.m = 1 if getattr(model, "deterministic", False) else n
         if perspective is not None:
             perspective.eval()
         self.track_human = track_human and perspective is not None
@@ -48,8 +59,8 @@ class LiveBelief:
         if seed is not None:
             self.seed = seed
         self._rng = torch.Generator().manual_seed(self.seed).get_state()
-        self.robot = self.model.init_belief(self.n, streams=1)
-        self.human = self.model.init_belief(self.n, streams=self.n)
+        self.robot = self.model.init_belief(self.m, streams=1)
+        self.human = self.model.init_belief(self.m, streams=self.m)
         self.t = 0
         self._clear_cache()
 
@@ -67,9 +78,10 @@ class LiveBelief:
             self._rng = torch.get_rng_state()
         return out
 
-    def observe(self, step: dict) -> dict[str, Tensor]:
+    def observe(self, step: dict, human: dict | None = None) -> dict[str, Tensor]:
         """One step's arrays ``{name: array of spec.shape}`` (inputs, plus the human pose for
-        belief PT); returns the robot's belief particles ``{latent: [n, ...]}``."""
+        belief PT); ``human`` replaces inputs of the human streams (e.g. the answers the robot
+        heard, which the human did not receive). Returns the robot's belief particles."""
         missing = [k for k in self.input_names if k not in step]
         if missing:
             raise KeyError(f"observe() is missing inputs {missing}")
@@ -77,25 +89,44 @@ class LiveBelief:
         def go():
             self._worlds, self._views = None, None
             inputs = {k: _as_batch(step[k]) for k in self.input_names}
+            before = (self.robot.get("particles") or {}).get("h")
             self.robot = self.model.observe(self.robot, inputs)
             if self.track_human and all(k in step for k in self.other_pose_names) and self.other_pose_names:
-                self._observe_human(inputs, step)
-            return self.robot["particles"]
+                if self.resample_streams and before is not None:
+                    self.human = self.model.select_streams(self.human, self._ancestors(before, self.robot["particles"]["h"]))
+                self._observe_human(inputs, step, human or {})
+            return self._take(self.robot["particles"], self.n)
 
         out = self._run(go)
         self.t += 1
         return out
 
+    @staticmethod
+    def _ancestors(before: Tensor, after: Tensor) -> Tensor:
+        """Per particle, the stream to continue: its own if its h is unchanged, else a random one
+        among the particles that held its new h at the previous step (its own if none did)."""
+        same = (after[:, None, :] == before[None, :, :]).all(-1)  # [n, n]: after_i == before_j
+        idx = torch.arange(after.shape[0])
+        for i in torch.nonzero(~same[idx, idx]).flatten().tolist():
+            pool = torch.nonzero(same[i]).flatten()
+            if len(pool):
+                idx[i] = pool[torch.randint(len(pool), ())]
+        return idx
+
     def _human_pose(self, pose, n: int) -> Tensor:
         return _as_batch(pose, n).float().reshape(n, -1)
 
-    def _observe_human(self, inputs: dict[str, Tensor], step: dict) -> None:
-        n = self.n
+    def _observe_human(self, inputs: dict[str, Tensor], step: dict, overrides: dict) -> None:
+        n = self.m
         pose = torch.cat([_as_batch(step[k], n).float().reshape(n, -1) for k in self.other_pose_names], -1)
         self._worlds = self.model.decode_world(self.robot["particles"])
         views = self.perspective.render(self._worlds, pose)
         self._views = (pose[0], views)
         human = {k: v.expand(n, *v.shape[1:]) for k, v in inputs.items()}
+        for k, v in overrides.items():
+            if k not in human:
+                raise KeyError(f"human-stream override {k!r} is not an inference input; inputs are {sorted(human)}")
+            human[k] = _as_batch(v, n).to(human[k].dtype)
         human.update(views)
         # the human's own pose takes the place of the robot's in the human's inference inputs
         offset = 0
@@ -115,7 +146,7 @@ class LiveBelief:
         k = self._count(n)
         if self._worlds is None:
             self._worlds = self._run(lambda: self.model.decode_world(self.robot["particles"]))
-        return {a: b[:k] for a, b in self._worlds.items()}
+        return self._take(self._worlds, k)
 
     def predict_human_view(self, pose, n: int | None = None) -> dict[str, Tensor]:
         """What the human at ``pose`` sees (visual PT): ``{ego image name: uint8 [n, H, W, C]}``."""
@@ -123,18 +154,24 @@ class LiveBelief:
         if self.perspective is None:
             raise RuntimeError("predict_human_view needs a perspective model (d_chi)")
         k = self._count(n)
-        poses = self._human_pose(pose, k)
+        j = min(k, self.m)
+        poses = self._human_pose(pose, j)
         if self._views is not None and torch.equal(self._views[0], poses[0]):
-            return {a: b[:k] for a, b in self._views[1].items()}  # rendered in observe() already
-        ys = self.sample_world(k)
-        return self._run(lambda: self.perspective.render(ys, poses))
+            return self._take(self._views[1], k)  # rendered in observe() already
+        ys = self._take(self.sample_world(k), j)
+        return self._take(self._run(lambda: self.perspective.render(ys, poses)), k)
 
     def predict_human_belief(self, n: int | None = None) -> dict[str, Tensor]:
         """Task-complete samples from the simulated human's belief (belief PT), ``[n, ...]``."""
         if not self.track_human or self.human["t"] == 0:
             raise RuntimeError("predict_human_belief needs a perspective model and the human pose in every observe() step")
         k = self._count(n)
-        return self._run(lambda: self.model.decode_world({a: b[:k] for a, b in self.human["particles"].items()}))
+        parts = self._take(self.human["particles"], min(k, self.m))
+        return self._take(self._run(lambda: self.model.decode_world(parts)), k)
+
+    def _take(self, d: dict[str, Tensor], k: int) -> dict[str, Tensor]:
+        """The first ``k`` particles of each tensor; one computed copy stands for all of them."""
+        return {a: (b.expand(k, *b.shape[1:]) if b.shape[0] == 1 else b[:k]) for a, b in d.items()}
 
     def _count(self, n: int | None) -> int:
         k = self.n if n is None else n

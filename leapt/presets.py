@@ -40,17 +40,20 @@ _PAPER = {
     "table_assembly": TrainPreset("paper", 300, 10, epochs=700, pt_epochs=200, lr=3e-4, ckpt_every=20),
     "false_belief": TrainPreset("paper", 30, 5, epochs=100, pt_epochs=100, lr=3e-4, ckpt_every=10),
 }
-# Pilot: same data, fewer passes, a higher learning rate (SPEC §4 prototype: 6e-4, batch 16).
+# Pilot: data that covers the test (balanced, the session policy mixed in; study.collect sizes),
+# as many steps as fit 15 minutes for all five models of a task on this 2-core CPU (SPEC §8):
+# Fetch-Tool 1,690 steps, Table-Assembly ~880 (T = 10 costs twice per step), False-Belief 1,350.
 _PILOT = {
-    "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", epochs=150, pt_epochs=200, lr=6e-4, ckpt_every=10),
-    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", epochs=20, pt_epochs=40, lr=6e-4, ckpt_every=2),
-    "false_belief": replace(_PAPER["false_belief"], name="pilot", epochs=300, pt_epochs=500, lr=6e-4, ckpt_every=25),
+    "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", episodes=1200, epochs=25, pt_epochs=20, lr=6e-4, ckpt_every=2),
+    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", episodes=1200, epochs=13, pt_epochs=10, lr=6e-4, ckpt_every=1),
+    "false_belief": replace(_PAPER["false_belief"], name="pilot", episodes=400, epochs=60, pt_epochs=60, lr=6e-4, ckpt_every=5),
 }
 
 
-#: Initialisation seeds that differ from 0, per (task, method). Measured: with seed 0 the Fetch-Tool
-#: LEAPT-Transformer's q(h|y) put six tools on four codes; with seed 1 every tool owns a code.
-_TRAIN_SEEDS: dict[tuple[str, str], int] = {("fetch_tool", "leapt_transformer"): 1}
+#: Initialisation seeds that differ from 0, per (task, method). Empty on purpose: a seed is fixed
+#: before training and never chosen by its results (the science issue); variation over seeds is
+#: reported instead (docs/RESULTS.md).
+_TRAIN_SEEDS: dict[tuple[str, str], int] = {}
 
 
 def train_seed(task: str, method: str) -> int:
@@ -69,9 +72,11 @@ def train_preset(task: str, name: str) -> TrainPreset:
 
 
 def model_config(task: str) -> ModelConfig:
-    """Model settings per task. Where the hidden state moves with the robot's own actions
-    (Table-Assembly: the table moves; False-Belief: the robot swaps boxes) the h prior keeps
-    h_{t-1}, with dropout; in Fetch-Tool it would only learn to copy it (SPEC §4)."""
-    if task in ("table_assembly", "false_belief"):
+    """Model settings per task. In False-Belief the robot's own swap moves the hidden state and a
+    particle must follow it, so the h prior keeps h_{t-1} (with dropout). In Table-Assembly it
+    is dropped: q(h | y) barely changes within an episode, so the prior learnt to copy h_{t-1} and,
+    fed its own first sample at test, ignored later answers (probe: 3.79 with, 0.58 without;
+    the table's moves reach the prior through s and a_{t-1}). Fetch-Tool never had it (SPEC §4)."""
+    if task == "false_belief":
         return ModelConfig(prior_prev_h=True, h_prev_dropout=0.5)
     return ModelConfig()

@@ -11,6 +11,9 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import pickle
+import re
+import reprlib
 import subprocess
 import sys
 import time
@@ -35,6 +38,55 @@ MODULES: tuple[str, ...] = (*METHODS, "perspective")  #: what a checkpoint can h
 
 class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt, or made for another task, method or code version."""
+
+
+_REFUSED = re.compile(r"(unsupported GLOBAL \S+|Unsupported global: GLOBAL \S+|Unsupported operand \d+)")
+
+
+def load_error(path: str | Path, err: Exception, fix: str) -> str:
+    """One sentence for a file that ``torch.load(..., weights_only=True)`` could not read: a pickle
+    the weights-only loader refuses (it names code to run, or objects beyond plain tensors) is
+    called refused; anything else is truncated or corrupt. `fix` ends the sentence."""
+    text = str(err)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(2)
+    except OSError:
+        head = b""
+    found = _REFUSED.search(text) if isinstance(err, pickle.UnpicklingError) and "Weights only load failed" in text else None
+    if found and ("GLOBAL" in found.group(1) or head[:1] == b"\x80"):  # names code to run, or a pickle of objects
+        detail = found.group(1).replace("unsupported GLOBAL", "GLOBAL").replace("Unsupported global: ", "")
+        return (f"{path}: refused: not a plain tensor checkpoint, it contains code or objects the safe loader "
+                f"does not run ({detail}); do not load it elsewhere, delete it and {fix}")
+    if head and head != b"PK" and head[:1] != b"\x80":
+        return f"{path}: not a checkpoint file (neither a torch zip archive nor a pickle); delete it and {fix}"
+    return f"{path}: truncated or corrupt checkpoint ({type(err).__name__}); delete it and {fix}"
+
+
+def _check_fields(path: Path, ck: dict) -> None:
+    """Each field a checkpoint is used by has the right type (a wrong one is a CheckpointError)."""
+    sd = ck["state_dict"]
+    if not isinstance(sd, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in sd.items()):
+        raise CheckpointError(f"{path}: field `state_dict` is {_kind(sd)}, not a mapping of parameter names to tensors; "
+                              "the file was not written by `leapt-study train`, delete it and retrain")
+    for key, want in (("task", str), ("method", str), ("specs", list), ("config", dict), ("preset", dict),
+                      ("history", list), ("finished", bool), ("epoch", int), ("step", int), ("val_episodes", list),
+                      ("optimizer", dict), ("torch_rng", torch.Tensor), ("batch_rng", dict)):
+        if key in ck and not isinstance(ck[key], want):
+            raise CheckpointError(f"{path}: field `{key}` is {_kind(ck[key])}, not {want.__name__}; "
+                                  "the file was not written by `leapt-study train`, delete it and retrain")
+    for i, d in enumerate(ck.get("specs", [])):
+        if not isinstance(d, dict):
+            raise CheckpointError(f"{path}: field `specs[{i}]` is {_kind(d)}, not a modality dict; "
+                                  "the file was not written by `leapt-study train`, delete it and retrain")
+
+
+def _kind(value: object) -> str:
+    """`an int (3)`-style description of a value for an error message."""
+    shown = reprlib.repr(value)
+    shown = shown if len(shown) <= 40 else shown[:37] + "..."
+    name = type(value).__name__
+    return f"{'an' if name[0] in 'aeiou' else 'a'} {name} ({shown})"
 
 
 def code_version() -> str:
@@ -88,14 +140,16 @@ def read_checkpoint(path: str | Path, task: str | None = None, method: str | Non
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # truncation shows up as zip/pickle/EOF errors of several kinds
-        raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({type(err).__name__}); delete it and retrain") from None
+        raise CheckpointError(load_error(path, err, "retrain")) from None
     if not isinstance(ck, dict) or "state_dict" not in ck:
-        raise CheckpointError(f"{path}: not a leapt checkpoint (no state_dict)")
+        what = "a dict without field `state_dict`" if isinstance(ck, dict) else _kind(ck)
+        raise CheckpointError(f"{path}: not a leapt checkpoint (it holds {what}); delete it and retrain")
     if ck.get("format") != CHECKPOINT_FORMAT or ck.get("leapt_version") != leapt.__version__:
         raise CheckpointError(
             f"{path}: made by leapt {ck.get('leapt_version')!r} (format {ck.get('format')!r}), this code is "
             f"{leapt.__version__!r} (format {CHECKPOINT_FORMAT}); retrain it"
         )
+    _check_fields(path, ck)
     if task is not None and ck.get("task") != task:
         raise CheckpointError(f"{path}: checkpoint is for task {ck.get('task')!r}, not {task!r}")
     if method is not None and ck.get("method") != method:
@@ -121,8 +175,9 @@ def load_checkpoint(
         specs = [ModalitySpec.from_dict(d) for d in ck["specs"]]
         module = build_module(ck["method"], specs, ModelConfig.from_dict(ck["config"]))
         module.load_state_dict(ck["state_dict"])
-    except (KeyError, ValueError, RuntimeError) as err:
-        raise CheckpointError(f"{Path(path)}: cannot rebuild the model ({str(err).splitlines()[0]}); retrain it") from None
+    except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise CheckpointError(f"{Path(path)}: cannot rebuild the model ({type(err).__name__}: {reason}); retrain it") from None
     return module.eval(), ck
 
 

@@ -8,6 +8,7 @@ Reading validates everything and raises :class:`KeyLogError` naming file, line a
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import IO, Any
 FORMAT = "leapt-keylog"
 FORMAT_VERSION = 1
 UNBOUND = "unbound"  # protocol checksum of a log recorded outside any protocol
+MAX_RT = 86_400.0  # seconds; a response time beyond a day is not from a live session
 
 
 class KeyLogError(ValueError):
@@ -144,8 +146,36 @@ def _parse_header(path: Path, obj: Any) -> KeyLogHeader:
     for k in ("task", "protocol_checksum", "participant"):
         if not isinstance(obj[k], str):
             raise KeyLogError(path, 1, f"header field {k} is not a string")
+    seeds = obj["seeds"]
+    if "session" in seeds and not _whole(seeds["session"]):
+        raise KeyLogError(path, 1, f"header field seeds.session must be a whole number >= 0, "
+                                   f"got {seeds['session']!r}")
+    eps = seeds.get("episodes", [])
+    if not isinstance(eps, list) or not all(_whole(e) for e in eps):
+        raise KeyLogError(path, 1, "header field seeds.episodes must be a list of whole numbers "
+                                   f">= 0 (one task seed per episode), got {eps!r}")
     return KeyLogHeader(task=obj["task"], participant=obj["participant"],
                         protocol_checksum=obj["protocol_checksum"], seeds=obj["seeds"])
+
+
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+class _NonFinite(ValueError):
+    pass
+
+
+def _no_constant(name: str) -> float:
+    """json.loads hook: NaN, Infinity and -Infinity are not JSON numbers; refuse them."""
+    raise _NonFinite(f"{name} is not a number a key log may hold (finite numbers only)")
+
+
+def _float(v: int | float) -> float:
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf
 
 
 def _parse_event(path: Path, n: int, obj: Any, kept: list[KeyEvent]) -> KeyEvent:
@@ -163,8 +193,17 @@ def _parse_event(path: Path, n: int, obj: Any, kept: list[KeyEvent]) -> KeyEvent
     if (obj["symbol"] is None) != (obj["rt"] is None):
         raise KeyLogError(path, n, "an accepted press needs both symbol and rt, a refused one neither",
                           kept)
+    if not math.isfinite(_float(obj["t"])) or obj["t"] < 0:
+        raise KeyLogError(path, n, f"time t = {obj['t']!r} must be a finite number of seconds >= 0",
+                          kept)
+    for k in ("episode", "step"):
+        if obj[k] < 0:
+            raise KeyLogError(path, n, f"field {k!r} is negative ({obj[k]})", kept)
     if obj["rt"] is not None and obj["rt"] < 0:
         raise KeyLogError(path, n, f"response time {obj['rt']} is negative", kept)
+    if obj["rt"] is not None and not _float(obj["rt"]) <= MAX_RT:
+        raise KeyLogError(path, n, f"response time {obj['rt']!r} is not a finite number of seconds "
+                                   f"up to {MAX_RT:g}", kept)
     return KeyEvent(t=float(obj["t"]), episode=obj["episode"], step=obj["step"], query=obj["query"],
                     key=obj["key"], symbol=obj["symbol"],
                     rt=None if obj["rt"] is None else float(obj["rt"]), line=n)
@@ -196,8 +235,10 @@ def read_keylog(path: str | os.PathLike[str], *, tolerate_truncation: bool = Fal
         n = i + 1
         is_last_partial = (not complete) and i == len(lines) - 1
         try:
-            obj = json.loads(bline.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            obj = json.loads(bline.decode("utf-8"), parse_constant=_no_constant)
+        except _NonFinite as err:
+            raise KeyLogError(path, n, str(err), events) from err
+        except (UnicodeDecodeError, ValueError, RecursionError) as err:
             if is_last_partial and n > 1:
                 kept = [e for e in events if e.accepted]
                 truncated = KeyLogError(

@@ -34,8 +34,8 @@ class ReplayParticipant(Participant):
                  protocol_checksum: str | None = None, pace: float = 0.0,
                  tolerate_truncation: bool = False,
                  sleep: Callable[[float], None] = time.sleep) -> None:
-        if pace < 0:
-            raise ValueError(f"pace must be >= 0, got {pace}")
+        if not 0 <= pace < float("inf"):
+            raise ValueError(f"pace must be a finite number >= 0, got {pace}")
         self.log = log if isinstance(log, KeyLog) else read_keylog(
             log, tolerate_truncation=tolerate_truncation)
         h = self.log.header
@@ -91,11 +91,16 @@ class ReplayParticipant(Participant):
         """Recorded answers not yet replayed."""
         return self._answers[self._next:]
 
-    def assert_consumed(self) -> None:
-        """Raise :class:`KeyLogError` if the log holds answers the session never asked for."""
-        rest = self.remaining()
+    def assert_consumed(self, episodes: int | None = None) -> None:
+        """Raise :class:`KeyLogError` if the log holds answers the session never asked for.
+
+        With `episodes`, only answers of episodes 0..episodes-1 count: a log may hold more
+        episodes than a protocol runs.
+        """
+        rest = [e for e in self.remaining() if episodes is None or e.episode < episodes]
         if rest:
             e = rest[0]
             raise KeyLogError(self.log.path, e.line, f"{len(rest)} recorded answer(s) were never "
                                                      f"asked for, from episode {e.episode} step "
-                                                     f"{e.step}")
+                                                     f"{e.step} (the session has diverged from "
+                                                     "the recording)")

@@ -213,19 +213,51 @@ class Classifier:
     @classmethod
     def load(cls, path: str | Path) -> Classifier:
         """Read a checkpoint; ValueError if it is corrupt or of another format."""
+        from leapt.train import load_error
+
         try:
             ck = torch.load(Path(path), map_location="cpu", weights_only=True)
         except Exception as err:  # torch raises pickle, zip and runtime errors for a bad file
-            raise ValueError(f"{path}: not a classifier checkpoint ({type(err).__name__}); delete it and retrain") from err
+            raise ValueError(load_error(path, err, "retrain it")) from None
+        if not isinstance(ck, dict):
+            raise ValueError(f"{path}: not a classifier checkpoint (it holds {_a(type(ck).__name__)}, not a dict); "
+                             "delete it and retrain")
         if ck.get("format") != FORMAT_VERSION:
             raise ValueError(f"{path}: classifier format {ck.get('format')!r}, expected {FORMAT_VERSION}; retrain it")
-        if state_checksum(ck["state_dict"]) != ck["checksum"]:
+        for key, want in _FIELDS:
+            if not isinstance(ck.get(key), want) or isinstance(ck.get(key), bool):
+                got = "missing" if key not in ck else _a(type(ck[key]).__name__)
+                raise ValueError(f"{path}: field `{key}` is {got}, not {_TYPE_NAMES[key]}; the file was not written "
+                                 "by `leapt-study classifiers train`, delete it and retrain")
+        state = ck["state_dict"]
+        if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()) or \
+                not all(isinstance(c, str) for c in ck["classes"]) or not ck["classes"]:
+            raise ValueError(f"{path}: field `state_dict` or `classes` holds values of the wrong type; the file was not "
+                             "written by `leapt-study classifiers train`, delete it and retrain")
+        if state_checksum(state) != ck["checksum"]:
             raise ValueError(f"{path}: checksum mismatch (corrupt file); delete it and retrain")
         model = SmallCNN(len(ck["classes"]))
-        model.load_state_dict(ck["state_dict"])
+        try:
+            model.load_state_dict(state)
+        except RuntimeError as err:
+            raise ValueError(f"{path}: its weights do not fit the code's classifier network "
+                             f"({str(err).splitlines()[0]}); retrain it") from None
         model.eval()
         return cls(ck["task"], ck["view"], list(ck["classes"]), model, float(ck["accuracy"]), int(ck["n_train"]),
                    int(ck["n_test"]), int(ck["seed"]))
+
+
+_FIELDS: tuple[tuple[str, type | tuple[type, ...]], ...] = (
+    ("state_dict", dict), ("checksum", str), ("classes", list), ("task", str), ("view", str),
+    ("accuracy", (int, float)), ("n_train", int), ("n_test", int), ("seed", int))  #: what Classifier.load reads
+_TYPE_NAMES = {"state_dict": "a dict of tensors", "checksum": "a string", "classes": "a list of class names",
+               "task": "a string", "view": "a string", "accuracy": "a number", "n_train": "an int",
+               "n_test": "an int", "seed": "an int"}
+
+
+def _a(name: str) -> str:
+    """`name` with its indefinite article (`an int`, `a list`)."""
+    return f"{'an' if name[:1] in tuple('aeiou') else 'a'} {name}"
 
 
 def state_checksum(state: dict[str, torch.Tensor]) -> str:
@@ -315,6 +347,26 @@ def checkpoint_path(task_name: str, view: str, root: str | Path = DEFAULT_ROOT) 
     """Where the classifier of `task_name`/`view` is stored: `<root>/<task>_<view>.pt`."""
     check_task_view(task_name, view)
     return Path(root) / f"{task_name}_{view}.pt"
+
+
+def load_stored_classifier(task_name: str, view: str, root: str | Path = DEFAULT_ROOT) -> Classifier:
+    """The stored classifier of `task_name`/`view` under `root`, load only: a ValueError (one
+    sentence naming `leapt-study classifiers train`) when it is missing, corrupt or stale."""
+    from study.tasks import task_class
+
+    path = checkpoint_path(task_name, view, root)
+    hint = f"train it with `leapt-study classifiers train --task {task_name} --out {Path(root)}`"
+    if not path.is_file():
+        raise ValueError(f"{path}: missing; {hint}")
+    try:
+        clf = Classifier.load(path)
+    except (RuntimeError, KeyError, OSError) as err:
+        raise ValueError(f"{path}: unreadable classifier ({type(err).__name__}); {hint}") from None
+    except ValueError as err:
+        raise ValueError(f"{str(err).splitlines()[0]} ({hint})") from None
+    if clf.task != task_name or clf.view != view or clf.classes != list(task_class(task_name).label_classes):
+        raise ValueError(f"{path}: stale, made for other classes than the task's; {hint}")
+    return clf
 
 
 def load_or_train_classifier(task_name: str, view: str, root: str | Path = DEFAULT_ROOT, seed: int = 0,

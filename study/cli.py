@@ -34,9 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as err:
         print(f"leapt-study {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:  # Ctrl-C; study.errors.Stopped carries its message and code
+        print(f"leapt-study {args.command}: {err or 'interrupted'}", file=sys.stderr)
+        return int(getattr(err, "exit_code", 130))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
-"""Random-action datasets from the robot's side, in the paper's sizes.
+"""Training datasets from the robot's side.
 
-Each episode: task-specific randomised start (roles swapped, agent poses), then random robot
-actions and queries with honest answers. Stored with `leapt.dataset_io` (loadable without MuJoCo).
+Each task owns how its episodes are collected (`Task.collection_plan`): the hidden state balanced
+by episode index, the session's policy mixed with random actions, every test pose for both agents.
+Stored with `leapt.dataset_io` (loadable without MuJoCo).
 """
 
 from __future__ import annotations
@@ -15,8 +16,13 @@ from leapt.dataset_io import Dataset, save_dataset
 from leapt.train import code_version
 from study.tasks import make_task
 
-#: The paper's dataset sizes: (episodes, T).
-DEFAULT_EPISODES = {"fetch_tool": 100, "table_assembly": 300, "false_belief": 30}
+#: The paper's dataset sizes (episodes; `paper` preset).
+PAPER_EPISODES = {"fetch_tool": 100, "table_assembly": 300, "false_belief": 30}
+#: Default sizes, chosen by measurement (docs/MODELS.md): the paper's sizes cannot balance the
+#: hidden state and the dialogue (90 Fetch-Tool training episodes held 5 white tables).
+DEFAULT_EPISODES = {"fetch_tool": 1200, "table_assembly": 1200, "false_belief": 400}
+#: Training seeds are drawn from this stream; evaluation episodes use `SeedSequence([seed, 1000 + task, e])`.
+COLLECT_STREAM = 0
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -24,18 +30,33 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
+def episode_start(task, seed: int, episode: int) -> tuple[np.random.Generator, object, int]:
+    """The random stream, collection plan and reset seed of training episode ``episode``."""
+    rng = np.random.default_rng(episode_seed(seed, episode))
+    plan = task.collection_plan(rng, episode)
+    return rng, plan, int(rng.integers(2**31))
+
+
 def collect_arrays(task_name: str, episodes: int, seed: int, progress: bool = True) -> Dataset:
     """Roll out `episodes` random-action episodes of `task_name` and stack their arrays."""
     task = make_task(task_name)
     specs = task.modality_specs()
     per_episode: list[dict[str, np.ndarray]] = []
+    kinds: dict[str, int] = {}
+    answered = asked = 0
+    reset_seeds = []
     for e in tqdm(range(episodes), desc=f"collect {task_name}", unit="ep", disable=not progress):
-        rng = np.random.default_rng(episode_seed(seed, e))
-        step = task.reset(int(rng.integers(2**31)), **task.collection_options(rng))
+        _rng, plan, reset_seed = episode_start(task, seed, e)
+        kinds[plan.kind] = kinds.get(plan.kind, 0) + 1
+        reset_seeds.append(reset_seed)
+        step = task.reset(reset_seed, **plan.options)
         steps = [task.step_arrays(step)]
         for _ in range(task.T - 1):
-            action, query = task.random_action(rng)
-            steps.append(task.step_arrays(task.step(action, query)))
+            action, query, answer = plan.act(step)
+            step = task.step(action, query, answer)
+            asked += 1
+            answered += step.message not in ("nothing", "cannot_see")
+            steps.append(task.step_arrays(step))
         per_episode.append({k: np.stack([s[k] for s in steps]) for k in steps[0]})
     task.close()
     arrays = {s.name: np.stack([ep[s.name] for ep in per_episode]) for s in specs}
@@ -47,6 +68,9 @@ def collect_arrays(task_name: str, episodes: int, seed: int, progress: bool = Tr
         "queries": list(task.vocab.queries),
         "answers": list(task.vocab.answers),
         "robot_actions": list(task.robot_actions),
+        "episode_kinds": kinds,
+        "answer_rate": round(answered / max(asked, 1), 4),  # informative answers per step after reset
+        "reset_seeds": reset_seeds,  # tests check these are disjoint from the evaluation's
     }
     return Dataset(specs, arrays, manifest)
 

@@ -65,7 +65,7 @@ class MethodLike(Protocol):
 
     def reset(self, seed: int | None = None) -> None: ...
 
-    def observe(self, step: dict) -> Any: ...
+    def observe(self, step: dict, human: dict | None = None) -> Any: ...
 
     def sample_world(self, n: int | None = None) -> dict: ...
 
@@ -95,9 +95,12 @@ class EvalConfig:
     seed: int = 0
     out: Path = Path("results/evaluate")
     figures: Path | None = None  # where results_*.png go (default: out)
-    checkpoints: Path = Path("checkpoints")
+    checkpoints: Path = Path("models/pilot")  # models folder: shipped format or a raw checkpoints/ folder
     sheet_episode: int = 2  # Fetch-Tool episode of the qualitative sheet (instruction 2: brown table)
     progress: bool = True
+    #: belief-PT human streams: "dialogue" (the task's rule, with the dialogue; default), "silent"
+    #: (the task's rule, no dialogue) or "shared" (every robot input, the task's rule ignored)
+    human_inputs: str = "dialogue"
 
 
 # ---- test conditions ------------------------------------------------------------------------
@@ -110,6 +113,7 @@ class Plan:
     options: dict
     hypothesis_key: str  # the reset option that sets the hidden state
     hypotheses: list
+    swap_at: int | None = None  # False-Belief: the step at which the robot swaps the boxes
 
 
 FT_SCRIPT = (("idle", "none"), ("idle", "colour"), ("idle", "type"))  # then fetch what was pinned
@@ -129,8 +133,10 @@ def episode_plan(task_name: str, episode: int, seed: int) -> Plan:
     if task_name == "false_belief":
         switched = episode % 2 == 1
         opts = {"drill_box": ("red", "green")[(episode // 2) % 2], "red_side": (episode // 4) % 2,
-                "switch_at": 2 if switched else None, "robot_pose": "behind"}
-        return Plan("switched" if switched else "not_switched", reset_seed, opts, "drill_box", ["red", "green"])
+                "robot_pose": "behind"}
+        # the robot swaps the boxes with its own action, as in training (step 1 -> 2, the human away)
+        return Plan("switched" if switched else "not_switched", reset_seed, opts, "drill_box", ["red", "green"],
+                    swap_at=1 if switched else None)
     raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASKS)}")
 
 
@@ -163,7 +169,7 @@ def run_world(task: Any, plan: Plan) -> list[Record]:
         elif policy is not None:
             action, query = policy.act(step)
         else:
-            action, query = "idle", "none"
+            action, query = ("swap_boxes" if plan.swap_at == step.t else "idle"), "none"
         answer = task.honest_answer(query)
         records[-1].action, records[-1].query, records[-1].answer = action, query, answer
         step = task.step(action, query, answer)
@@ -281,7 +287,7 @@ def _latents(lb: MethodLike) -> np.ndarray | None:
 
 def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods: dict[str, MethodLike],
                      classifiers: dict[str, ClassifierLike], n: int, seed: int, keep_latents: bool = False,
-                     keep_sheet: bool = False) -> EpisodeOutput:
+                     keep_sheet: bool = False, human_inputs: str = "dialogue") -> EpisodeOutput:
     """All measures of one test episode for every method (each method reset with its own seed)."""
     records = run_world(task, plan)
     hyps = hypothesis_truths(scratch, plan, records)
@@ -313,7 +319,8 @@ def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods:
         lb.reset(seed=int(np.random.SeedSequence([seed, TASKS.index(name), episode, i]).generate_state(1)[0]))
         for t, (rec, hyp) in enumerate(zip(records, hyps, strict=True)):
             tr = rec.step.truth
-            lb.observe(rec.arrays)
+            lb.observe(rec.arrays, human=None if human_inputs == "shared"
+                       else task.human_stream_inputs(rec.step, dialogue=human_inputs == "dialogue"))
             robot = classifiers["world"].predict(_images(lb.sample_world(n)))
             views_img = _images(lb.predict_human_view(rec.arrays["human_pose"], n), EGO_IMAGE)
             belief_img = _images(lb.predict_human_belief(n))
@@ -355,20 +362,20 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
         times = checkpoint_times(EvalConfig(tasks=(task_name,), checkpoints=cfg.checkpoints))[task_name]
         models = load_task_models(task_name, list(cfg.methods), task.modality_specs(), cfg.checkpoints)
         make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
-        return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles) for m in cfg.methods}
+        return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles,
+                              resample_streams=task.static_hidden_state) for m in cfg.methods}
 
     make.loaded = {}  # type: ignore[attr-defined]
     return make
 
 
 def stored_classifiers(cfg: EvalConfig) -> ClassifierFactory:
-    """The task's world and ego classifiers (trained first if missing)."""
+    """The task's world and ego classifiers (loaded only; a missing one is an error naming the fix)."""
 
     def make(task_name: str) -> dict[str, ClassifierLike]:
-        from study.classifiers import load_or_train_classifier
+        from study.models_store import load_classifier
 
-        root = cfg.checkpoints / "classifiers"
-        return {v: load_or_train_classifier(task_name, v, root=root, log=print) for v in ("world", "ego")}
+        return {v: load_classifier(task_name, v, cfg.checkpoints) for v in ("world", "ego")}
 
     return make
 
@@ -379,7 +386,7 @@ def checkpoint_times(cfg: EvalConfig) -> dict[str, dict[str, str]]:
     for t in cfg.tasks:
         d = cfg.checkpoints / t
         out[t] = {p.name: time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(p.stat().st_mtime))
-                  for p in sorted(d.glob("*.pt"))} if d.exists() else {}
+                  for p in sorted([*d.glob("*.pt"), *d.glob("*.safetensors")])} if d.exists() else {}
     return out
 
 
@@ -417,7 +424,8 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
                 plan = episode_plan(task_name, e, cfg.seed)
                 res = evaluate_episode(task, scratch, plan, e, methods, clfs, cfg.particles, cfg.seed,
                                        keep_latents=task_name == "fetch_tool",
-                                       keep_sheet=task_name == "fetch_tool" and e == min(cfg.sheet_episode, cfg.episodes - 1))
+                                       keep_sheet=task_name == "fetch_tool" and e == min(cfg.sheet_episode, cfg.episodes - 1),
+                                       human_inputs=cfg.human_inputs)
                 rows += res.rows
                 for m, zs in res.latents.items():
                     latents.setdefault(m, []).extend((e, t, z) for t, z in zs)
@@ -434,6 +442,7 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     summary = summary_markdown(rows, cfg)
     (out / "summary.md").write_text(summary, encoding="utf-8")
     meta = {"tasks": list(cfg.tasks), "methods": list(cfg.methods), "episodes": cfg.episodes,
+            "human_inputs": cfg.human_inputs,
             "particles": cfg.particles, "seed": cfg.seed, "eps": metrics.EPS,
             "checkpoints": str(cfg.checkpoints), "checkpoints_loaded": getattr(method_factory, "loaded", {}),
             "seconds_per_episode": {t: {m: float(np.mean(v)) for m, v in d.items()} for t, d in seconds.items()},
@@ -486,6 +495,9 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
         acc = last.groupby(["measure", "condition", "method"])["value"].mean().unstack()
         lines += [f"## False-Belief accuracy at the last step (t = {int(fb.step.max())})", "",
                   _md(acc[[m for m in cfg.methods if m in acc.columns]].reset_index()), ""]
+    from study.eval_targets import targets_markdown
+
+    lines += ["## Targets of the science issue (this run)", "", targets_markdown([df]), ""]
     return "\n".join(lines)
 
 

@@ -31,10 +31,10 @@ def demo_episode(task: Task, seed: int) -> Iterator[Step]:
             step = task.step(*policy.act(step))
             yield step
     else:
-        step = task.reset(seed, drill_box="red", red_side=0, switch_at=2)
+        step = task.reset(seed, drill_box="red", red_side=0)
         yield step
-        for _ in range(task.T - 1):
-            step = task.step("idle")
+        for t in range(task.T - 1):
+            step = task.step("swap_boxes" if t == 1 else "idle")  # swapped while the human is away
             yield step
 
 

@@ -53,6 +53,8 @@ METHOD_COLOURS = {  # fixed per method so every plot and chart agrees
 EYE_POSITION, EYE_TARGET = (2.6, 0.3, 2.1), (0.0, 0.0, 0.75)  # the 3D view: from the side, clear of the walls
 _PALETTE = ((117, 107, 177), (49, 163, 84), (222, 45, 38), (99, 99, 99))
 _POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
+LOOPBACK = "127.0.0.1"  # every viewer and server this project starts binds here only
+STREAM_FLUSH_S = 30.0  # how long closing a streamed recording waits for the viewer
 
 
 class RecordingError(UserError):
@@ -127,12 +129,14 @@ class SessionRecording:
     `properties` must hold ``study`` and ``participant``; the rest (protocol checksum, code
     version, seeds ...) is stored as recording properties. A value that is a dict becomes its own
     property (e.g. ``seeds``). `methods` and `tasks` shape the default blueprint sent with the file.
-    `clock` gives session time in seconds when :meth:`log_step` is not told it.
+    `clock` gives session time in seconds when :meth:`log_step` is not told it. With `stream` (a
+    gRPC URL, see :func:`grpc_url`) everything is also streamed live to that viewer; the file is
+    written either way.
     """
 
     def __init__(self, path: str | Path, properties: Mapping[str, Any], methods: Sequence[str],
                  tasks: Sequence[str], *, max_views: int = MAX_VIEWS,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, stream: str | None = None) -> None:
         missing = [k for k in ("study", "participant") if k not in properties]
         if missing:
             raise UserError(f"recording properties lack {missing}; pass study and participant")
@@ -148,7 +152,12 @@ class SessionRecording:
                                       send_properties=False)
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
-        self.rec.save(self.path, default_blueprint=default_blueprint(self.methods, self.tasks))
+        blueprint = default_blueprint(self.methods, self.tasks)
+        self.stream = stream
+        if stream:  # two sinks: the file and the live viewer
+            self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(stream), default_blueprint=blueprint)
+        else:
+            self.rec.save(self.path, default_blueprint=blueprint)
         self.rec.send_recording_name(f"{study} / {participant}")
         session = {k: _property_values(v) for k, v in properties.items() if not isinstance(v, Mapping)}
         session.update(methods=self.methods, tasks=self.tasks)
@@ -273,7 +282,12 @@ class SessionRecording:
     def close(self) -> None:
         """Flush, write the footer and close the file; safe to call twice."""
         if not self._closed:
-            self.rec.flush()
+            try:
+                # A viewer that went away must not hang the session: the file sink has the data.
+                self.rec.flush(timeout_sec=STREAM_FLUSH_S if self.stream else 1e38)
+            except Exception as err:  # rerun raises its own error type on a flush timeout
+                print(f"{self.path}: the live viewer did not take all data ({err}); the file is complete",
+                      file=sys.stderr)
             self.rec.disconnect()
             self._closed = True
 
@@ -408,8 +422,12 @@ def read_rows(path: str | Path) -> dict[str, list[tuple]]:
 
     Chunk boundaries depend on when the batcher flushed, so rows are compared, not chunks.
     """
+    return _rows_of(_recording_chunks(path))
+
+
+def _rows_of(chunks: Sequence) -> dict[str, list[tuple]]:
     rows: dict[str, list[tuple]] = {}
-    for chunk in _recording_chunks(path):
+    for chunk in chunks:
         batch = chunk.to_record_batch()
         names = [n for n in batch.schema.names if "RowId" not in n]
         for row in batch.select(names).to_pylist():
@@ -480,3 +498,110 @@ def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, 
     finally:
         client.quit()
     return reports
+
+
+# ---- live viewing ---------------------------------------------------------------------------------
+def grpc_url(value: str) -> str:
+    """A viewer address as the SDK wants it: a port (``9876``), ``host:port`` or a full
+    ``rerun+http://host:port/proxy`` URL; :class:`RecordingError` naming the fix otherwise."""
+    from urllib.parse import urlsplit
+
+    text = str(value).strip()
+    if text.isdigit():
+        text = f"rerun+http://{LOOPBACK}:{text}/proxy"
+    elif "://" not in text:
+        text = f"rerun+http://{text}/proxy"
+    parts = urlsplit(text)
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not parts.hostname or port is None or parts.path != "/proxy":
+        raise RecordingError(f"--connect {value!r} is not a viewer address; give a port or a URL like "
+                             f"rerun+http://{LOOPBACK}:9876/proxy")
+    return text
+
+
+def viewer_listening(url: str, timeout_s: float = 1.0) -> bool:
+    """Whether something accepts connections at the host and port of `url`."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    try:
+        with socket.create_connection((parts.hostname, parts.port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def free_port() -> int:
+    """A TCP port on the loopback interface that nothing listens on right now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind((LOOPBACK, 0))
+        return int(s.getsockname()[1])
+
+
+def viewer_command(port: int, *, headless: bool = False, save: str | Path | None = None) -> list[str]:
+    """The rerun command of a viewer (or, with `save`, a window-less server that writes what it
+    receives to that file) listening on 127.0.0.1:`port`."""
+    cmd = [rerun_executable(), "--bind", LOOPBACK, "--port", str(port)]
+    if save is not None:
+        return [*cmd, "--save", str(save)]
+    cmd += ["--expect-data-soon", "--hide-welcome-screen"]
+    return [*cmd, "--headless"] if headless else cmd
+
+
+def spawn_viewer(port: int | None = None, *, headless: bool = False, save: str | Path | None = None,
+                 wait_s: float = 30.0) -> tuple[str, subprocess.Popen]:
+    """Start a Rerun viewer on 127.0.0.1 (its own process group, outliving this one) and wait
+    until it accepts connections; returns (its gRPC URL, the process)."""
+    port = port or free_port()
+    url = f"rerun+http://{LOOPBACK}:{port}/proxy"
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    proc = subprocess.Popen(viewer_command(port, headless=headless, save=save), env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            err = _last_line(proc.stderr.read().decode(errors="replace")) if proc.stderr else ""
+            raise RecordingError(f"the Rerun viewer did not start (exit code {proc.returncode}: {err}); without a display "
+                                 "run without --viewer and open the recordings later with `leapt-study view DIR`")
+        if viewer_listening(url, 0.2):
+            return url, proc
+        time.sleep(0.1)
+    proc.terminate()
+    raise RecordingError(f"the Rerun viewer did not listen on {LOOPBACK}:{port} within {wait_s:.0f} s; "
+                         "open the recordings later with `leapt-study view DIR`")
+
+
+def write_blueprint(path: str | Path, methods: Sequence[str], tasks: Sequence[str]) -> Path:
+    """Save the default blueprint of a study as an `.rbl` file the viewer opens with the recordings."""
+    path = Path(path)
+    _blueprint(list(methods), list(tasks)).save(APPLICATION_ID, path)
+    return path
+
+
+def read_stores(path: str | Path) -> dict[str, dict[str, list[tuple]]]:
+    """Recording id -> entity path -> rows (as :func:`read_rows`), for a file holding several
+    recordings (e.g. what a viewer or server received from a whole session)."""
+    reader = _reader(path)
+    return {store.recording_id: _rows_of(reader.stream(store=store).to_chunks()) for store in reader.recordings()}
+
+
+def blueprint_count(path: str | Path) -> int:
+    """How many blueprint stores an `.rrd`/`.rbl` file holds."""
+    return len(_reader(path).blueprints())
+
+
+def _reader(path: str | Path):
+    """An `RrdReader`; a file without footer (what a `--save` server writes) is read whole, quietly."""
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        return RrdReader(str(path))

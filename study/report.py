@@ -28,6 +28,7 @@ from scipy import stats as sps  # noqa: E402
 
 from study import apa  # noqa: E402
 from study.errors import UserError  # noqa: E402
+from study.outputs import atomic_write, check_output_dir  # noqa: E402
 from study.stats import RMAnalysis, analyze  # noqa: E402
 
 TASKS = ("fetch_tool", "table_assembly")
@@ -36,6 +37,7 @@ DISPLAY = {"leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
            "baseline_s": "Baseline-S", "baseline_d": "Baseline-D",
            "fetch_tool": "Fetch-Tool", "table_assembly": "Table-Assembly",
            "human_belief_kl": "human-belief KL", "robot_belief_kl": "robot-belief KL"}
+TITLE = "LEAPT human study report"
 COLUMNS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 CURVE_MEASURES = ("human_belief_kl", "robot_belief_kl")
 COLORS = ("#1f77b4", "#2ca02c", "#ff7f0e", "#d62728", "#9467bd", "#8c564b")
@@ -119,8 +121,13 @@ def load_session(folder: Path) -> dict[str, Any]:
                         "runner (session.json + results.csv).")
     try:
         session = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise UserError(f"{path} is not UTF-8 text (byte {err.start}: {err.reason}); regenerate it "
+                        "with `leapt-study run`.") from None
     except json.JSONDecodeError as err:
         raise UserError(f"{path} is not valid JSON ({err}); fix or regenerate it.") from err
+    except OSError as err:
+        raise UserError(f"{path} cannot be read ({err.strerror}); check its permissions.") from None
     _check_fields(session, SESSION_FIELDS, path, "")
     for key in ("tasks", "methods", "participants"):
         if not session[key]:
@@ -147,8 +154,14 @@ def load_results(folder: Path, session: dict[str, Any]) -> pd.DataFrame:
     try:
         df = pd.read_csv(path, dtype={"participant": str, "task": str, "method": str,
                                       "measure": str})
+    except UnicodeDecodeError as err:
+        raise UserError(f"{path} is not UTF-8 text (byte {err.start}: {err.reason}); regenerate it "
+                        "with `leapt-study run`.") from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        raise UserError(f"{path} is not a readable CSV ({err}); regenerate it.") from err
+        reason = " ".join(str(err).split())
+        raise UserError(f"{path} is not a readable CSV ({reason}); regenerate it.") from err
+    except OSError as err:
+        raise UserError(f"{path} cannot be read ({err.strerror}); check its permissions.") from None
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
         raise UserError(f"{path} lacks column(s) {', '.join(missing)}; it needs "
@@ -312,6 +325,18 @@ class Block:
     name: str = ""
 
 
+def recording_problems(session: dict[str, Any], folder: Path) -> list[str]:
+    """The participants' recordings that are missing or empty (the report still links them)."""
+    problems = []
+    for p in session["participants"]:
+        path = folder / p["recording"]
+        if not path.is_file():
+            problems.append(f"{path} is missing")
+        elif path.stat().st_size == 0:
+            problems.append(f"{path} is empty (0 bytes)")
+    return problems
+
+
 def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) -> list[Block]:
     """Design, counterbalancing and participants."""
     orders: dict[str, int] = {}
@@ -333,6 +358,9 @@ def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) ->
               rows=[[k, str(v)] for k, v in orders.items()]),
         Block("heading", "Participants"),
         Block("para", ", ".join(f"{v} {k}" for k, v in kinds.items()) + "."),
+        *(Block("para", f"Warning: recording {w}; its link below does not open a session "
+                "(rerun that participant, or restore the file).")
+          for w in recording_problems(session, folder)),
         Block("rrd", headers=["ID", "Kind", "Task order", "Seed", "Recording", "Open with"],
               rows=[[p["id"], p["kind"], " → ".join(p["task_order"]), str(p["seed"]),
                      p["recording"], str(folder / p["recording"])]
@@ -401,7 +429,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
             blocks += [Block("heading", DISPLAY.get(task, task)), Block("para", f"Not analysed: {res}")]
         else:
             blocks += _task_blocks(df, res, task, methods, session["dv"])
-    return f"LEAPT human study report: {session['study']}", blocks
+    return f"{TITLE}: {session['study']}", blocks
 
 
 # --------------------------------------------------------------------------- rendering
@@ -423,7 +451,7 @@ def render_markdown(title: str, blocks: list[Block], fig_dir: str, out: Path) ->
             lines += [apa.markdown_table(b.headers or [], rows), ""]
         elif b.kind == "image" and b.png is not None:
             (out / fig_dir).mkdir(parents=True, exist_ok=True)
-            (out / fig_dir / b.name).write_bytes(b.png)
+            atomic_write(out / fig_dir / b.name, b.png)
             lines += [f"![{b.text}]({fig_dir}/{b.name})", "", f"*{b.text}*", ""]
     return "\n".join(lines)
 
@@ -486,10 +514,34 @@ def write_report(folder: str | Path, out: str | Path | None = None,
     if not folder.is_dir():
         raise UserError(f"{folder} is not a folder; pass the recordings folder of a session.")
     out_dir = Path(out) if out else folder
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_output_dir(out_dir, "--out")
     title, blocks = build_blocks(folder, padjust)
+    _check_targets(out_dir, [b.name for b in blocks if b.kind == "image" and b.png is not None])
+    out_dir.mkdir(parents=True, exist_ok=True)
     md = out_dir / "report.md"
-    md.write_text(render_markdown(title, blocks, "figures", out_dir), encoding="utf-8")
+    text = render_markdown(title, blocks, "figures", out_dir)
     page = out_dir / "report.html"
-    page.write_text(render_html(title, blocks, out_dir), encoding="utf-8")
+    atomic_write(page, render_html(title, blocks, out_dir))
+    atomic_write(md, text)  # last: a report.md of ours vouches for the figures beside it
     return md, page
+
+
+def _ours(path: Path, marker: str) -> bool:
+    """True when `path` starts (within 4 KiB) with what an earlier report wrote."""
+    try:
+        with open(path, "rb") as f:
+            return marker.encode("utf-8") in f.read(4096)
+    except OSError:
+        return False
+
+
+def _check_targets(out_dir: Path, figures: list[str]) -> None:
+    """Refuse to overwrite a report.md, report.html or figure that no earlier report wrote."""
+    md, page = out_dir / "report.md", out_dir / "report.html"
+    targets = [(md, _ours(md, f"# {TITLE}")), (page, _ours(page, f"<title>{TITLE}"))]
+    md_ours = md.is_file() and targets[0][1]
+    targets += [(out_dir / "figures" / name, md_ours) for name in figures]
+    for path, ours in targets:
+        if path.is_dir() or (path.exists() and not ours):
+            raise UserError(f"{path} exists and was not written by `leapt-study report`; nothing was "
+                            "changed; move it away or pass another --out folder.")

@@ -17,8 +17,11 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,8 +31,9 @@ from participants.base import Participant
 from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
 from participants.scripted import ScriptedParams, ScriptedParticipant
-from study.errors import UserError
-from study.protocol import ParticipantSpec, Protocol, load_protocol
+from study import outputs
+from study.errors import Stopped, UserError
+from study.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
 
 RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
@@ -72,6 +76,37 @@ def check_keylogs(protocol: Protocol) -> None:
                                 f"{'; '.join(problems)}; re-record it or fix the protocol")
 
 
+def dry_replay(protocol: Protocol) -> None:
+    """Replay every key log against its task and the robot policy, without models, before any
+    work: an unknown key, a key/symbol mismatch, a wrong query, a missing step, a header-only log
+    or answers the session never asks for (`assert_consumed`) are refused up front."""
+    from study.dialogue import dialogue_steps
+    from study.robot import make_policy
+    from study.tasks import make_task
+
+    logs = [(spec, t) for spec in protocol.participants if spec.kind == "keylog" for t in protocol.tasks]
+    tasks: dict[str, object] = {}
+    try:
+        for spec, name in logs:
+            if name not in tasks:
+                tasks[name] = make_task(name)
+            task = tasks[name]
+            try:
+                replay = ReplayParticipant(spec.keylogs[name], task=name, protocol_checksum=protocol.sha256)
+                policy = make_policy(task, **protocol.robot.get(name, {}))
+                for episode, seed in enumerate(protocol.episode_seeds(spec)):
+                    for _ in dialogue_steps(task, policy, replay, episode, seed):
+                        pass
+                replay.assert_consumed(protocol.episodes_per_task)
+            except KeyLogError as err:
+                raise UserError(f"{err} (found by a dry replay of {spec.id}'s {name} log under "
+                                f"{protocol.path}); re-record it with `leapt-study record` or fix "
+                                "the protocol") from None
+    finally:
+        for task in tasks.values():
+            task.close()  # type: ignore[attr-defined]
+
+
 # ---- results files -----------------------------------------------------------------------------
 def rows_to_csv(rows: list[dict], header: bool) -> str:
     buf = io.StringIO()
@@ -83,13 +118,9 @@ def rows_to_csv(rows: list[dict], header: bool) -> str:
 
 
 def atomic_write(path: Path, text: str) -> None:
-    """Write `text` to `path` so that a kill leaves either the old or the new file, never half."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """Write `text` to `path` so that a kill leaves either the old or the new file, never half;
+    a full disk is a one-sentence UserError and leaves no temporary file (study.outputs)."""
+    outputs.atomic_write(path, text)
 
 
 def read_part(path: Path) -> dict[tuple[str, int], list[dict]]:
@@ -115,8 +146,9 @@ class Job:
     protocol_path: str
     out: str
     index: int
-    checkpoints: str = "checkpoints"
+    checkpoints: str = "models/pilot"  # the models folder (shipped format or a raw checkpoints/ folder)
     seed: int | None = None  # overrides the protocol's study.seed (model sampling seeds)
+    stream: str | None = None  # gRPC URL of a Rerun viewer to stream to, besides the .rrd file
 
 
 _RESOURCES: dict[tuple, tuple] = {}  # per worker process: (task, methods, checkpoints) -> loaded
@@ -125,18 +157,17 @@ _RESOURCES: dict[tuple, tuple] = {}  # per worker process: (task, methods, check
 def _task_resources(task, methods: tuple[str, ...], checkpoints: str) -> tuple:
     """A task's trained models and world classifier, loaded once per worker process (a worker
     runs several participants; the checkpoints do not change during a study)."""
-    from study.classifiers import load_or_train_classifier
-    from study.models_store import load_task_models
+    from study.models_store import load_classifier, load_task_models
 
     key = (task.name, methods, checkpoints)
     if key not in _RESOURCES:
         models = load_task_models(task.name, list(methods), task.modality_specs(), Path(checkpoints))
-        clf = load_or_train_classifier(task.name, "world", root=Path(checkpoints) / "classifiers")
+        clf = load_classifier(task.name, "world", Path(checkpoints))
         _RESOURCES[key] = (models, clf)
     return _RESOURCES[key]
 
 
-def measure_step(lives: dict, arrays: dict, truth, clf, views: int) -> tuple[dict, dict]:
+def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict | None = None) -> tuple[dict, dict]:
     """Update every method's belief with one step and score it.
 
     Returns, per method, what the recording shows (belief histograms and sampled human views) and
@@ -150,7 +181,7 @@ def measure_step(lives: dict, arrays: dict, truth, clf, views: int) -> tuple[dic
     target = truth.robot_belief
     beliefs, values = {}, {}
     for m, lb in lives.items():
-        lb.observe(arrays)
+        lb.observe(arrays, human=human)
         robot_labels = clf.predict(np.asarray(lb.sample_world()["world_image"]))
         human_labels = clf.predict(np.asarray(lb.predict_human_belief()["world_image"]))
         human_views = np.asarray(lb.predict_human_view(arrays["human_pose"], n=views)["robot_image"])
@@ -183,12 +214,15 @@ def run_participant(job: Job, progress: bool = False) -> dict:
     part_path, done_path = parts / f"{spec.id}.csv", parts / f"{spec.id}.done"
     if done_path.exists():
         return {"participant": spec.id, "skipped": True}
+    if not all(outputs.is_within(p, out) for p in (part_path, done_path, out / f"{spec.id}.rrd")):
+        raise UserError(f"{job.protocol_path}: participant id {spec.id!r} would write outside {out}; fix the id")
     stored = read_part(part_path)
     order = protocol.task_order(job.index)
     props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
              "code_version": code_version(), "kind": spec.kind,
              "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
-    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order)
+    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream)
+    _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by _run_guarded if this run fails
     t_start, rerun_s, session_time = time.perf_counter(), 0.0, 0.0
     written = []
     for task_name in order:
@@ -197,7 +231,8 @@ def run_participant(job: Job, progress: bool = False) -> dict:
         policy = make_policy(task, **protocol.robot.get(task_name, {}))
         participant = make_participant(protocol, spec, task_name)
         # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
-        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True)
+        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True,
+                               resample_streams=task.static_hidden_state)
                  for m in protocol.methods}
         for episode, seed in enumerate(protocol.episode_seeds(spec)):
             study_seed = protocol.seed if job.seed is None else job.seed
@@ -210,7 +245,8 @@ def run_participant(job: Job, progress: bool = False) -> dict:
                     session_time += STEP_SECONDS + (d.response_time or 0.0)
                 dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message],
                                        d.response_time) if d.query not in (None, "none") else None)
-                beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles))
+                beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
+                                               human=task.human_stream_inputs(step))
                 for m in lives:
                     for measure in MEASURES:
                         rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
@@ -233,17 +269,143 @@ def run_participant(job: Job, progress: bool = False) -> dict:
                 written.append(key)
                 all_rows = [r for rs in stored.values() for r in rs]
                 atomic_write(part_path, rows_to_csv(all_rows, header=True))
+        if isinstance(participant, ReplayParticipant):
+            participant.assert_consumed(protocol.episodes_per_task)
         task.close()
     t0 = time.perf_counter()
     rec.close()
     rerun_s += time.perf_counter() - t0
     verify_recording(out / f"{spec.id}.rrd")
     atomic_write(done_path, json.dumps({"participant": spec.id, "episodes": len(stored)}) + "\n")
+    _OPEN.pop(out / f"{spec.id}.rrd", None)
     return {"participant": spec.id, "skipped": False, "written": len(written),
             "seconds": time.perf_counter() - t_start, "rerun_seconds": rerun_s}
 
 
+_OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
+
+
+def _run_guarded(job: Job) -> dict:
+    """`run_participant`, and on any failure or stop: close and remove its unfinished recording
+    (a rerun rebuilds it; no partial .rrd is left as if complete), turn a full disk and a key log
+    that diverges into one-sentence UserErrors (picklable, for worker processes)."""
+    try:
+        return run_participant(job)
+    except BaseException as err:
+        for path, rec in list(_OPEN.items()):
+            try:
+                rec.close()  # type: ignore[attr-defined]
+            except Exception:  # noqa: BLE001 - the file is removed anyway
+                pass
+            Path(path).unlink(missing_ok=True)
+            _OPEN.pop(path, None)
+        if isinstance(err, KeyLogError):
+            raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
+        if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:
+            where = err.filename or Path(job.out) / f"{load_protocol(job.protocol_path).participants[job.index].id}.rrd"
+            raise outputs.write_error(where, err) from None
+        raise
+
+
+def _worker_init() -> None:
+    """Workers ignore Ctrl-C: the main process stops them (Pool.terminate) and cleans up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 # ---- the whole study ---------------------------------------------------------------------------
+SESSION_FILES = ("results.csv", "timing.json", "report.md", "report.html")
+
+
+def _read_manifest(path: Path) -> dict:
+    """An existing session.json, or a UserError saying why it cannot be used."""
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise UserError(f"{path}: cannot be read as a session manifest ({type(err).__name__}); nothing "
+                        "was changed; move the folder aside or choose another --out") from None
+    if not isinstance(old, dict):
+        raise UserError(f"{path}: is not a session manifest (not a JSON object); nothing was changed; "
+                        "move the folder aside or choose another --out")
+    return old
+
+
+def check_out_folder(protocol: Protocol, out: Path, fresh: bool) -> dict | None:
+    """Refuse an output folder this session must not write into; returns the earlier session's
+    manifest there (None for a new or empty folder). Changes nothing.
+
+    A folder with files but no session.json is not a session folder, with or without --fresh;
+    one holding another study is refused; one holding another protocol of this study needs --fresh.
+    """
+    outputs.check_output_dir(out, "--out")
+    manifest_path = out / "session.json"
+    if not manifest_path.is_file():
+        others = sorted(p.name for p in out.iterdir() if p.name != "session.json.tmp") if out.is_dir() else []
+        if others:
+            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise UserError(f"{out}: holds files ({shown}) but no session.json, so it is no session folder of "
+                            f"study {protocol.study!r}; nothing was changed; choose an empty or new --out")
+        return None
+    old = _read_manifest(manifest_path)
+    if old.get("study") != protocol.study:
+        raise UserError(f"{manifest_path}: holds a session of study {old.get('study')!r}, not {protocol.study!r}; "
+                        "nothing was changed; choose another --out")
+    if not fresh and old.get("protocol_sha256") != protocol.sha256:
+        raise UserError(f"{out}: holds a session of another protocol (or an edited one); "
+                        "pass --fresh to start over or --out for a new folder")
+    return old
+
+
+def clear_previous_session(out: Path, old: dict) -> None:
+    """--fresh: remove exactly the files the earlier session (manifest `old`) wrote in `out`:
+    its participants' parts and recordings, results, timing and report. Anything else stays."""
+    people = old.get("participants") if isinstance(old.get("participants"), list) else []
+    ids = [p.get("id") for p in people if isinstance(p, dict)]
+    ids = [i for i in ids if isinstance(i, str) and id_problem(i) is None]
+    tasks = [t for t in old.get("tasks", []) if t in STUDY_TASKS] if isinstance(old.get("tasks"), list) else []
+    names = [*(f"parts/{i}{ext}" for i in ids for ext in (".csv", ".csv.tmp", ".done", ".done.tmp")),
+             *(f"{i}.rrd" for i in ids), *SESSION_FILES, *(f"{n}.tmp" for n in SESSION_FILES),
+             *(f"figures/{t}_{kind}.png" for t in tasks for kind in ("box", "kl_steps"))]
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+    for sub in ("parts", "figures"):
+        if (out / sub).is_dir() and not any((out / sub).iterdir()):
+            (out / sub).rmdir()
+
+
+def _remove_unfinished(protocol: Protocol, out: Path) -> None:
+    """After a stop: the temporary files an interrupted atomic write may leave, and the recordings
+    of participants that did not finish (a stopped worker cannot remove its own; a rerun
+    rebuilds them)."""
+    names = [*(f"parts/{s.id}{ext}.tmp" for s in protocol.participants for ext in (".csv", ".done")),
+             *(f"{n}.tmp" for n in ("session.json", *SESSION_FILES)),
+             *(f"{s.id}.rrd" for s in protocol.participants if not (out / "parts" / f"{s.id}.done").exists())]
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+
+
+@contextmanager
+def _clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
+    """Ctrl-C (SIGINT) and SIGTERM stop the session cleanly: workers are stopped, temporary
+    files removed, finished participants kept, and one sentence says how to resume."""
+    def on_term(signum: int, frame: object) -> None:
+        raise Stopped("stopped", signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        signum = getattr(err, "signum", signal.SIGINT)
+        _remove_unfinished(protocol, out)
+        done = sum((out / "parts" / f"{s.id}.done").exists() for s in protocol.participants)
+        raise Stopped(f"stopped by {signal.Signals(signum).name}: {done} of {len(protocol.participants)} "
+                      f"participant(s) finished and kept in {out}; run the same command again to resume",
+                      signum) from None
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
+
+
 def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
     from leapt.train import code_version
 
@@ -259,31 +421,36 @@ def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
     }
 
 
-def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("checkpoints")) -> None:
-    """Check the output folder, train what is missing, and write the session manifest."""
-    from study.classifiers import load_or_train_classifier
-    from study.models_store import ensure_trained, load_task_models
+def check_models(protocol: Protocol, models: Path) -> dict:
+    """Load every model and world classifier the protocol needs from `models` (never trains);
+    returns the weights' checksums per task. A missing or stale model is a one-sentence UserError
+    naming `leapt-study train --preset P --task T` (or `make models`)."""
+    from study.models_store import load_classifier, load_task_models
     from study.tasks import make_task
 
-    manifest_path = out / "session.json"
-    if manifest_path.exists() and not fresh:
-        old = json.loads(manifest_path.read_text())
-        if old.get("protocol_sha256") != protocol.sha256:
-            raise UserError(f"{out}: holds a session of another protocol (or an edited one); "
-                            "pass --fresh to start over or --out for a new folder")
-    if fresh and out.exists():
-        for p in [*out.glob("parts/*"), *out.glob("*.rrd"), out / "results.csv"]:
-            p.unlink(missing_ok=True)
-    out.mkdir(parents=True, exist_ok=True)
     checksums = {}
     for task_name in protocol.tasks:
-        ensure_trained(task_name, list(protocol.methods), protocol.preset, checkpoints)
         task = make_task(task_name)
-        checksums[task_name] = load_task_models(task_name, list(protocol.methods), task.modality_specs(),
-                                                checkpoints).checksums
-        task.close()
-        load_or_train_classifier(task_name, "world", root=checkpoints / "classifiers", log=print)
-    if not manifest_path.exists() or fresh:
+        try:
+            checksums[task_name] = load_task_models(task_name, list(protocol.methods), task.modality_specs(),
+                                                    models, preset=protocol.preset).checksums
+        finally:
+            task.close()
+        load_classifier(task_name, "world", models)
+    return checksums
+
+
+def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> None:
+    """Check the models (before touching the output folder), then the folder, and write the
+    session manifest. Nothing is trained here."""
+    checksums = check_models(protocol, checkpoints)
+    manifest_path = out / "session.json"
+    old = check_out_folder(protocol, out, fresh)
+    if fresh and old is not None:
+        clear_previous_session(out, old)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "session.json.tmp").unlink(missing_ok=True)
+    if old is None or fresh:
         atomic_write(manifest_path, json.dumps(_manifest(protocol, out, checksums), indent=2) + "\n")
 
 
@@ -300,32 +467,50 @@ def assemble_results(protocol: Protocol, out: Path) -> Path:
 
 
 def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,
-              report: bool = True, seed: int | None = None, checkpoints: str | Path = "checkpoints") -> Path:
-    """Run (or resume) every participant of a protocol; returns the recordings folder."""
-    from concurrent.futures import ProcessPoolExecutor
+              report: bool = True, seed: int | None = None, checkpoints: str | Path = "models/pilot",
+              stream: str | None = None) -> Path:
+    """Run (or resume) every participant of a protocol; returns the recordings folder.
+
+    `checkpoints` is the models folder (shipped format, or a raw training folder); `stream` a
+    gRPC URL of a Rerun viewer that every participant's recording is also streamed to."""
+    protocol = load_protocol(protocol_path)
+    out = Path(out) if out else Path("recordings") / protocol.study
+    check_out_folder(protocol, out, fresh)
+    check_keylogs(protocol)
+    dry_replay(protocol)
+    with _clean_stop(protocol, out):
+        return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream)
+
+
+def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bool, seed: int | None,
+               checkpoints: str | Path, stream: str | None) -> Path:
     from multiprocessing import get_context
 
     from tqdm import tqdm
 
-    protocol = load_protocol(protocol_path)
-    check_keylogs(protocol)
-    out = Path(out) if out else Path("recordings") / protocol.study
     prepare(protocol, out, fresh, Path(checkpoints))
-    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed) for i in range(len(protocol.participants))]
+    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream) for i in range(len(protocol.participants))]
     t0 = time.perf_counter()
     summaries = []
-    bar = tqdm(total=len(job_list), desc=f"{protocol.study}: participants", unit="participant")
-    if jobs <= 1:
-        for job in job_list:
-            summaries.append(run_participant(job))
-            bar.update(1)
-    else:
-        # spawn, not fork: each worker opens its own EGL context and torch state.
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            for summary in pool.map(run_participant, job_list):
-                summaries.append(summary)
-                bar.update(1)
-    bar.close()
+    try:
+        with tqdm(total=len(job_list), desc=f"{protocol.study}: participants", unit="participant") as bar:
+            # (closed on errors too, so that a message starts on its own line)
+            if jobs <= 1:
+                for job in job_list:
+                    summaries.append(_run_guarded(job))
+                    bar.update(1)
+            else:
+                # spawn, not fork: each worker opens its own EGL context and torch state. A Pool, not
+                # an executor: on Ctrl-C, SIGTERM or an error, leaving the block terminates the workers.
+                with get_context("spawn").Pool(processes=jobs, initializer=_worker_init) as pool:
+                    for summary in pool.imap(_run_guarded, job_list):
+                        summaries.append(summary)
+                        bar.update(1)
+                    pool.close()
+                    pool.join()
+    except UserError:  # one participant failed: the others' stopped workers left unfinished files
+        _remove_unfinished(protocol, out)
+        raise
     results = assemble_results(protocol, out)
     wall = time.perf_counter() - t0
     print_summary(protocol, results, summaries, wall)

@@ -1,26 +1,31 @@
 """One-way repeated-measures statistics for the human study (SPEC §7).
 
 `analyze()` takes a tidy table (one row per subject x condition, or several rows with an
-explicit aggregation) and returns an `RMAnalysis`: the repeated-measures ANOVA (F, df and p
-from statsmodels `AnovaRM`), sums of squares, partial and generalised eta squared, Mauchly's
+explicit aggregation) and returns an `RMAnalysis`: the repeated-measures ANOVA (F, df and p),
+sums of squares, partial and generalised eta squared, Mauchly's
 test, Greenhouse-Geisser / Huynh-Feldt / lower-bound epsilons with corrected p, paired t-test
 post-hocs (Bonferroni or Holm), Cohen's d_z with 95% CIs, and the Friedman test with Wilcoxon
 post-hocs. Every input problem that makes AnovaRM or pingouin return NaN or a silently
 averaged number is refused here with a `UserError` (or, for missing cells, handled by
 complete-case deletion that is reported in the result).
+
+F, df and p come from the sums of squares (memory proportional to the data: 10,000 subjects x
+5 conditions in well under a second). statsmodels `AnovaRM` regresses on one dummy per subject
+(memory quadratic in n), so it is used only as the cross-check in tests/test_stats.py.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import asdict, dataclass, field
 from itertools import combinations
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
-from statsmodels.stats.anova import AnovaRM
 
 from study.errors import UserError
 
@@ -108,7 +113,7 @@ class Sphericity:
     violated: bool | None
     eps_gg: float
     eps_hf: float
-    eps_hf_uncapped: float
+    eps_hf_uncapped: float | None  # None: undefined (its denominator p (n - 1 - p eps_gg) <= 0)
     eps_lb: float
     df1_gg: float
     df2_gg: float
@@ -361,9 +366,19 @@ def _complete_cases(wide: pd.DataFrame, missing: str, within: str, subject: str,
     return wide.loc[~incomplete], dropped
 
 
+# Sums of squares of values up to _huge(size) in magnitude stay finite (with a 4x margin for the
+# paired differences); spreads below _TINY would make the squares subnormal (precision lost).
+_TINY = 1e-150
+
+
+def _huge(size: int) -> float:
+    return math.sqrt(sys.float_info.max / (4.0 * size))
+
+
 def _check_matrix(wide: pd.DataFrame, dv: str, within: str, source: str | None,
                   n_dropped: int) -> None:
-    """n >= 2, k >= 2, some variance, non-zero error variance, no degenerate pair."""
+    """n >= 2, k >= 2, some variance, squares representable, non-zero error variance, no
+    degenerate pair. Every tolerance is relative to the data's own scale."""
     n, k = wide.shape
     if k < 2:
         raise UserError(
@@ -377,23 +392,37 @@ def _check_matrix(wide: pd.DataFrame, dv: str, within: str, source: str | None,
             f"'{dv}' needs at least two subjects with a value in every condition."
         )
     y = wide.to_numpy(float)
-    scale = max(1.0, float(np.max(np.abs(y))))
-    if np.ptp(y) <= 1e-12 * scale:
+    big = float(np.max(np.abs(y)))
+    if big == 0.0 or float(np.ptp(y)) <= 1e-12 * big:
         raise UserError(
-            f"every value of '{dv}' (--dv) {_where(source)} is {y.flat[0]:g}; there is no "
-            "variance to analyse, check that the right column was exported."
+            f"every value of '{dv}' (--dv) {_where(source)} is {y.flat[0]:g} (to 12 significant "
+            "digits); there is no variance to analyse, check that the right column was exported."
         )
-    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + y.mean()
-    if float(np.sum(resid**2)) <= 1e-20 * float(np.sum((y - y.mean()) ** 2)):
+    if big > _huge(y.size):
+        raise UserError(
+            f"values of '{dv}' (--dv) {_where(source)} reach {big:.3g}, so their sums of squares "
+            f"overflow double precision; rescale the column (e.g. divide it by 1e{int(math.log10(big)) - 3}) "
+            "and rerun."
+        )
+    z = (y - y.mean()) / big  # |z| <= 2: scale-free from here on
+    spread = float(np.max(np.abs(z))) * big
+    if spread < _TINY:
+        raise UserError(
+            f"the values of '{dv}' (--dv) {_where(source)} differ by at most {spread:.3g}, so "
+            "their squares underflow double precision; rescale the column (e.g. multiply it by "
+            f"1e{-int(math.log10(spread)) - 3}) and rerun."
+        )
+    resid = z - z.mean(axis=1, keepdims=True) - z.mean(axis=0, keepdims=True)
+    if float(np.sum(resid**2)) <= 1e-20 * float(np.sum(z**2)):
         raise UserError(
             f"the error (subject x condition) variance of '{dv}' {_where(source)} is zero, so F "
             "is undefined; every subject shows exactly the same condition effect, check the export."
         )
     for i, j in combinations(range(k), 2):
-        d = y[:, i] - y[:, j]
-        if np.ptp(d) <= 1e-12 * scale:
-            same = abs(d[0]) <= 1e-12 * scale
-            what = "identical values" if same else f"a constant difference ({d[0]:g})"
+        d = z[:, i] - z[:, j]
+        if np.ptp(d) <= 1e-12:
+            same = abs(d[0]) <= 1e-12
+            what = "identical values" if same else f"a constant difference ({d[0] * big:g})"
             raise UserError(
                 f"conditions '{wide.columns[i]}' and '{wide.columns[j]}' of '{within}' "
                 f"{_where(source)} have {what} for every subject, so their paired test and the "
@@ -468,30 +497,23 @@ def descriptives(wide: pd.DataFrame) -> list[Descriptive]:
     return out
 
 
-def _anovarm(wide: pd.DataFrame) -> tuple[float, float, float, float]:
-    """F, df1, df2 and p from statsmodels AnovaRM."""
-    long = wide.reset_index(names="_s").melt(id_vars="_s", var_name="_c", value_name="_y")
-    long["_s"] = long["_s"].astype(str)
-    long["_c"] = long["_c"].astype(str)
-    table = AnovaRM(long, depvar="_y", subject="_s", within=["_c"]).fit().anova_table
-    row = table.iloc[0]
-    return (float(row["F Value"]), float(row["Num DF"]), float(row["Den DF"]),
-            float(row["Pr > F"]))
-
-
 def rm_anova(wide: pd.DataFrame) -> Anova:
-    """The one-way RM ANOVA: F, df, p from AnovaRM; sums of squares and effect sizes here."""
+    """The one-way RM ANOVA from sums of squares: F, df, p and effect sizes.
+
+    Validation (`_check_matrix`) guarantees that the squares neither overflow nor underflow.
+    The error SS is summed from the residuals, not by subtraction, so it keeps its precision.
+    """
     y = wide.to_numpy(float)
     n, k = y.shape
-    gm = y.mean()
-    ss_total = float(np.sum((y - gm) ** 2))
-    ss_effect = float(n * np.sum((y.mean(axis=0) - gm) ** 2))
-    ss_subjects = float(k * np.sum((y.mean(axis=1) - gm) ** 2))
-    ss_error = ss_total - ss_effect - ss_subjects
-    F, df1, df2, p = _anovarm(wide)
-    own_F = (ss_effect / (k - 1)) / (ss_error / ((n - 1) * (k - 1)))
-    if not math.isclose(F, own_F, rel_tol=1e-8, abs_tol=1e-12):
-        raise RuntimeError(f"AnovaRM F {F} disagrees with the sums of squares ({own_F})")
+    yc = y - y.mean()
+    row, col = yc.mean(axis=1, keepdims=True), yc.mean(axis=0, keepdims=True)
+    ss_total = float(np.sum(yc**2))
+    ss_effect = float(n * np.sum(col**2))
+    ss_subjects = float(k * np.sum(row**2))
+    ss_error = float(np.sum((yc - row - col) ** 2))
+    df1, df2 = float(k - 1), float((n - 1) * (k - 1))
+    F = (ss_effect / df1) / (ss_error / df2)
+    p = float(sps.f.sf(F, df1, df2))
     return Anova(F=F, df1=df1, df2=df2, p=p, ss_effect=ss_effect, ss_error=ss_error,
                  ss_subjects=ss_subjects, ss_total=ss_total, ms_effect=ss_effect / df1,
                  ms_error=ss_error / df2, eta2_partial=ss_effect / (ss_effect + ss_error),
@@ -508,12 +530,14 @@ def orthonormal_contrasts(k: int) -> np.ndarray:
     return c
 
 
-def _epsilons(m: np.ndarray, n: int) -> tuple[float, float, float]:
-    """Greenhouse-Geisser, uncapped Huynh-Feldt (1976, as SPSS) and lower-bound epsilon."""
+def _epsilons(m: np.ndarray, n: int) -> tuple[float, float | None, float]:
+    """Greenhouse-Geisser, uncapped Huynh-Feldt (1976, as SPSS; None where its denominator is
+    <= 0, i.e. n too small, where the capped value is 1) and lower-bound epsilon."""
     p = m.shape[0]
     gg = float(np.trace(m) ** 2 / (p * np.trace(m @ m)))
+    gg = min(1.0, max(gg, 1.0 / p))  # its bounds; rounding can step outside (n = 2: rank 1)
     denom = p * (n - 1 - p * gg)
-    hf = float((n * p * gg - 2) / denom) if denom > 0 else math.inf
+    hf = float((n * p * gg - 2) / denom) if denom > 0 else None
     return gg, hf, 1.0 / p
 
 
@@ -523,9 +547,7 @@ def _mauchly(m: np.ndarray, n: int) -> tuple[float, float, int, float] | str:
     if n - 1 < p:
         return (f"Mauchly's test needs at least as many subjects as conditions "
                 f"(n = {n}, k = {p + 1})")
-    det = float(np.linalg.det(m))
-    trace = float(np.trace(m))
-    w = det / (trace / p) ** p
+    w = float(np.linalg.det(m * (p / float(np.trace(m)))))  # det(m) / (tr(m) / p)^p
     if w <= 1e-14:
         return "the covariance matrix of the contrasts is singular (W = 0)"
     w = min(w, 1.0)
@@ -555,10 +577,11 @@ def sphericity(wide: pd.DataFrame, anova: Anova, alpha: float = 0.05) -> Spheric
     """Mauchly's test and GG/HF/LB epsilons with their corrected df and p."""
     y = wide.to_numpy(float)
     n, k = y.shape
+    y = (y - y.mean()) / np.max(np.abs(y - y.mean()))  # epsilons and W are scale-free
     c = orthonormal_contrasts(k)
     m = c.T @ np.cov(y, rowvar=False, ddof=1) @ c
     gg, hf_raw, lb = _epsilons(m, n)
-    hf = min(hf_raw, 1.0)
+    hf = 1.0 if hf_raw is None else min(hf_raw, 1.0)
     test = _mauchly(m, n)
 
     def corrected(eps: float) -> tuple[float, float, float]:
@@ -618,10 +641,14 @@ def friedman(wide: pd.DataFrame, padjust: str = "bonf", alpha: float = 0.05) -> 
     """
     y = wide.to_numpy(float)
     n, k = y.shape
-    ranks = np.apply_along_axis(sps.rankdata, 1, y)
+    ranks = sps.rankdata(y, axis=1)
     q = 12.0 / (n * k * (k + 1)) * float(np.sum(ranks.sum(axis=0) ** 2)) - 3.0 * n * (k + 1)
-    ties = sum(float(np.sum(c**3 - c)) for c in
-               (np.unique(row, return_counts=True)[1].astype(float) for row in y))
+    # tie correction: sum of (t^3 - t) over the runs of equal values within each subject's row
+    srt = np.sort(y, axis=1)
+    starts = np.ones_like(srt, dtype=bool)
+    starts[:, 1:] = srt[:, 1:] != srt[:, :-1]
+    runs = np.bincount(np.cumsum(starts.ravel()) - 1).astype(float)
+    ties = float(np.sum(runs**3 - runs))
     chi2 = q / (1.0 - ties / (n * k * (k * k - 1)))
     p = float(sps.chi2.sf(chi2, k - 1))
     return Friedman(chi2=chi2, df=k - 1, p=p, kendall_w=chi2 / (n * (k - 1)),
@@ -673,10 +700,21 @@ def analyze(df: pd.DataFrame, dv: str, within: str, subject: str,
 
 def read_csv(path: str) -> pd.DataFrame:
     """Read a tidy CSV as strings (so that the dv check sees the raw text)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{path} is a folder, not a CSV file; pass the path of a tidy CSV "
+                        "(for a recordings folder: its results.csv).")
     try:
-        return pd.read_csv(path, dtype=str, keep_default_na=False, na_values=["", "NA", "NaN",
-                                                                              "nan"])
+        return pd.read_csv(p, dtype=str, keep_default_na=False, na_values=["", "NA", "NaN",
+                                                                           "nan"])
     except FileNotFoundError as err:
         raise UserError(f"file {path} does not exist; pass the path of a tidy CSV.") from err
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise UserError(f"file {path} is not a readable CSV ({err}); export it as CSV.") from err
+    except UnicodeDecodeError as err:
+        raise UserError(f"file {path} is not UTF-8 text (byte {err.start}: {err.reason}); "
+                        "export it as a UTF-8 CSV.") from err
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        reason = " ".join(str(err).split())
+        raise UserError(f"file {path} is not a readable CSV ({reason}); export it as CSV.") from err
+    except OSError as err:
+        raise UserError(f"file {path} cannot be read ({err.strerror}); check the path and its "
+                        "permissions.") from err

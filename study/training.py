@@ -57,3 +57,42 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
         shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
         done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
         print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
+
+
+def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None) -> list:
+    """The check table of `task`'s trained models (study.train_checks), printed, written to
+    `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
+    import sys
+
+    from leapt.dataset_io import load_dataset
+    from leapt.train import CheckpointError, load_checkpoint
+    from study.classifiers import Classifier, checkpoint_path
+    from study.train_checks import check_perspective, check_world_model, format_table, write_checks
+
+    root = classifiers if classifiers is not None else out.parent / "classifiers"
+    try:
+        clf = {v: Classifier.load(checkpoint_path(task, v, root)) for v in ("world", "ego")}
+    except Exception as err:  # noqa: BLE001 - any unreadable classifier means: no checks, said plainly
+        print(f"WARNING: no check table for {task}: the evaluation classifiers in {root} are unusable ({err}); "
+              f"train them with `leapt-study classifiers train --task {task}`", file=sys.stderr)
+        return []
+    ds = load_dataset(data)
+    checks = []
+    for m in methods:
+        try:
+            module, ck = load_checkpoint(out / f"{m}.pt", task, m, specs=ds.specs)
+        except CheckpointError as err:
+            print(f"WARNING: {err}", file=sys.stderr)
+            continue
+        val = ck["history"][-1]["val"] if ck.get("history") else {}
+        episodes = ck["val_episodes"]
+        if m == "perspective":
+            checks.append(check_perspective(module, ds, episodes, clf["ego"], val))
+        else:
+            checks.append(check_world_model(m, module, ds, episodes, clf["world"], val))
+    print(f"\n{task}: checks on {len(episodes)} held-out episodes\n" + format_table(checks))
+    for c in checks:
+        for f in c.failures:
+            print(f"WARNING: {task}/{c.method}: {f}", file=sys.stderr)
+    write_checks(checks, out / "checks.json")
+    return checks

@@ -73,3 +73,24 @@ def test_marginal_entropy_rewards_spread_codes():
     spread = torch.eye(4).repeat(3, 1)[:10].unsqueeze(1)
     assert float(marginal_entropy(one_code)) == pytest.approx(0.0, abs=1e-6)
     assert float(marginal_entropy(spread)) > 1.3
+
+
+def test_gumbel_max_samples_follow_probs():
+    logits = torch.log(torch.tensor([0.5, 0.3, 0.2]))
+    d = OneHotCategorical.from_logits(logits.expand(40000, 3), 1, unimix=0.0)
+    draws = d.sample_gumbel(OneHotCategorical.gumbel_noise((40000, 1, 3))).mean(0)
+    torch.testing.assert_close(draws, torch.tensor([0.5, 0.3, 0.2]), atol=0.015, rtol=0)
+
+
+def test_fixed_gumbel_noise_keeps_a_particle_on_its_code_when_it_stays_possible():
+    # six equally likely codes, then an "answer" rules out codes 2..5: every particle that was on
+    # code 0 or 1 must stay there (a fresh draw would move half of them)
+    n = 2000
+    noise = OneHotCategorical.gumbel_noise((n, 1, 6))
+    before = OneHotCategorical.from_logits(torch.zeros(n, 6), 1, unimix=0.0).sample_gumbel(noise).argmax(-1)
+    after_logits = torch.tensor([0.0, 0.0, -9.0, -9.0, -9.0, -9.0]).expand(n, 6)
+    after = OneHotCategorical.from_logits(after_logits, 1, unimix=0.0).sample_gumbel(noise).argmax(-1)
+    kept = before < 2
+    assert kept.sum() > 400
+    assert torch.equal(after[kept], before[kept])
+    assert (after < 2).all()

@@ -42,7 +42,7 @@ class FakeMethod:
         self.rng = np.random.default_rng(seed)
         self.human: dict = {"t": 0}
 
-    def observe(self, step: dict) -> dict:
+    def observe(self, step: dict, human: dict | None = None) -> dict:
         p = np.asarray(step["robot_belief"], float) if self.mode == "oracle" else np.full(self.k, 1.0 / self.k)
         self.classes = self.rng.permutation(np.repeat(np.arange(self.k), _counts(p / p.sum(), self.n)))
         z = np.eye(self.k)[self.classes] + 0.05 * self.rng.standard_normal((self.n, self.k))

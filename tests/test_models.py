@@ -176,3 +176,61 @@ def test_missing_modality_is_a_clear_error():
     specs = [ModalitySpec("robot_pose", "vector", (5,), "pose"), ModalitySpec("world_image", "image", (32, 32, 3), "complete")]
     with pytest.raises(ValueError, match="ego image"):
         build_model("leapt_gru", specs, SMALL)
+
+
+@pytest.mark.parametrize("method", ["leapt_gru", "baseline_s"])
+def test_particles_keep_their_sampling_noise_over_an_episode(ds, method):
+    """Particle identity: the noise drawn at the first step is reused at every later step, so
+    belief-PT stream i follows robot particle i; a new episode draws new noise."""
+    live = LiveBelief(build_model(method, ds.specs, SMALL), n=6, seed=0, track_human=False)
+    live.observe({k: v[0, 0] for k, v in ds.arrays.items()})
+    first = {k: v.clone() for k, v in live.robot["noise"].items()}
+    assert first and all(v.shape[0] == 6 for v in first.values())
+    live.observe({k: v[0, 1] for k, v in ds.arrays.items()})
+    for k, v in live.robot["noise"].items():
+        torch.testing.assert_close(v, first[k])
+    live.reset(seed=1)
+    live.observe({k: v[0, 0] for k, v in ds.arrays.items()})
+    assert any(not torch.equal(live.robot["noise"][k], first[k]) for k in first)
+
+
+def test_human_stream_inputs_can_be_overridden(ds):
+    model = build_model("leapt_gru", ds.specs, SMALL)
+    pt = PerspectiveModel(ds.specs, SMALL)
+    step = {k: v[0, 0] for k, v in ds.arrays.items()}
+    other = (int(np.argmax(step["message"])) + 1) % step["message"].shape[-1]
+    silent = {"message": np.eye(step["message"].shape[-1], dtype=np.float32)[other]}
+    a, b = LiveBelief(model, pt, n=4, seed=0), LiveBelief(model, pt, n=4, seed=0)
+    a.observe(step)
+    b.observe(step, human=silent)
+    torch.testing.assert_close(a.robot["particles"]["s"], b.robot["particles"]["s"])  # the robot is unchanged
+    assert not torch.equal(a.human["particles"]["s"], b.human["particles"]["s"])  # the human streams heard otherwise
+    with pytest.raises(KeyError, match="not an inference input"):
+        LiveBelief(model, pt, n=4, seed=0).observe(step, human={"world_image": step["world_image"]})
+
+
+def test_changed_particles_continue_a_stream_that_held_their_new_hypothesis():
+    eye = torch.eye(4)
+    before = eye[[0, 1, 2, 3, 0]]  # particle codes at t-1
+    after = eye[[0, 1, 1, 3, 2]]  # particle 2 moved 2->1, particle 4 moved 0->2
+    torch.manual_seed(0)
+    idx = LiveBelief._ancestors(before, after)
+    assert idx[[0, 1, 3]].tolist() == [0, 1, 3]  # unchanged particles keep their own stream
+    assert idx[2].item() == 1  # the only stream whose particle held code 1
+    assert idx[4].item() == 2  # the only stream whose particle held code 2
+    lonely = LiveBelief._ancestors(eye[[0, 0]], eye[[0, 3]])  # nobody held code 3: keep its own
+    assert lonely.tolist() == [0, 1]
+
+
+def test_select_streams_gathers_every_per_stream_state(ds):
+    for method in ("leapt_gru", "leapt_transformer"):
+        model = build_model(method, ds.specs, SMALL)
+        live = LiveBelief(model, PerspectiveModel(ds.specs, SMALL), n=3, seed=0)
+        live.observe({k: v[0, 0] for k, v in ds.arrays.items()})
+        idx = torch.tensor([2, 2, 0])
+        moved = model.select_streams(live.human, idx)
+        state = live.human["inf"]
+        want = state[:, idx] if method == "leapt_gru" else state[idx]
+        torch.testing.assert_close(moved["inf"], want)
+        torch.testing.assert_close(moved["prev"]["h"], live.human["prev"]["h"][idx])
+        assert moved["noise"] is live.human["noise"]  # each stream keeps its own noise

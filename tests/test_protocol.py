@@ -43,7 +43,7 @@ def write(tmp_path, text):
         (lambda s: s.replace('"fetch_tool", "table_assembly"]', '"fetch_tool", "juggling"]'), r"unknown task 'juggling'"),
         (lambda s: s.replace('"baseline_d"]', '"baseline_x"]'), r"unknown method 'baseline_x'"),
         (lambda s: s.replace('id = "S02"', 'id = "S01"'), r"duplicate participant id 'S01'"),
-        (lambda s: s.replace('kind = "scripted"\nseed = 2', 'kind = "keylog"\nseed = 2\nkeylogs = { fetch_tool = "nope.jsonl", table_assembly = "nope.jsonl" }'),
+        (lambda s: s.replace('kind = "scripted"\nseed = 2', 'kind = "keylog"\nseed = 2\nkeylogs = { fetch_tool = "nope.jsonl", table_assembly = "nope.jsonl" }').replace("params = { error_rate = 0.2, coarse_rate = 0.3 }", ""),
          r"key log 'nope.jsonl' does not exist"),
         (lambda s: s.replace("particles = 8", "particles = -1"), r"\[study\.particles\] must be > 0"),
         (lambda s: s.replace("[study]", "[study\n"), r"not valid TOML"),

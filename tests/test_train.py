@@ -87,6 +87,7 @@ def test_presets():
     assert train_preset("table_assembly", "paper").epochs == 700
     assert train_preset("false_belief", "paper").episodes == 30
     assert train_preset("fetch_tool", "pilot").epochs < 400
-    assert model_config("table_assembly").prior_prev_h and not model_config("fetch_tool").prior_prev_h
+    assert model_config("false_belief").prior_prev_h  # the robot's own swap moves the hidden state
+    assert not model_config("table_assembly").prior_prev_h and not model_config("fetch_tool").prior_prev_h
     with pytest.raises(ValueError, match="preset"):
         train_preset("fetch_tool", "huge")

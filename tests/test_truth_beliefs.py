@@ -158,10 +158,10 @@ def test_table_push_down_seats_only_when_aligned(table):
 # ---- False-Belief -----------------------------------------------------------------------------
 @pytest.mark.parametrize("switched", [False, True])
 def test_false_belief_human_keeps_what_they_saw(boxes, switched):
-    step = boxes.reset(0, drill_box="red", red_side=0, switch_at=2 if switched else None)
+    step = boxes.reset(0, drill_box="red", red_side=0)
     np.testing.assert_allclose(step.truth.human_belief, [1.0, 0.0])  # saw the drill on the left
-    for _ in range(boxes.T - 1):
-        step = boxes.step("idle")
+    for t in range(boxes.T - 1):
+        step = boxes.step("swap_boxes" if switched and t == 1 else "idle")
     np.testing.assert_allclose(step.truth.human_belief, [1.0, 0.0])  # away during any swap
     np.testing.assert_allclose(step.truth.robot_belief, [0.5, 0.5])  # the robot never saw inside
     assert step.truth.label == (1 if switched else 0)

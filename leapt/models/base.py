@@ -141,7 +141,7 @@ class WorldModel(nn.Module):
     def init_belief(self, n: int, streams: int = 1) -> dict:
         """Empty causal state for ``n`` particles; ``streams`` is 1 (one observation stream shared
         by all particles: the robot) or ``n`` (one stream per particle: simulated human views)."""
-        return {"inf": self.inference.init_state(streams), "prev": None, "msg_or": None, "n": n, "t": 0}
+        return {"inf": self.inference.init_state(streams), "prev": None, "msg_or": None, "n": n, "t": 0, "noise": {}}
 
     @torch.no_grad()
     def observe(self, state: dict, inputs: dict[str, Tensor]) -> dict:
@@ -155,8 +155,32 @@ class WorldModel(nn.Module):
         msg = self.messages(inputs, lead).expand(n, -1) if self.msg_dim else torch.zeros(n, 0)
         msg_or = msg if state["msg_or"] is None else torch.maximum(state["msg_or"], msg)
         act = self.actions(inputs, lead).expand(n, -1) if self.act_dim else torch.zeros(n, 0)
-        particles = self._belief(feat, state["prev"], {"msg": msg, "msg_or": msg_or, "act": act})
-        return {"inf": inf, "prev": particles, "msg_or": msg_or, "n": n, "t": state["t"] + 1, "particles": particles}
+        # sampling noise is drawn once per particle and episode and kept (`noise`): particle i is
+        # the same hypothesis at every step, so belief-PT stream i follows one robot particle
+        noise = dict(state.get("noise") or {})
+        particles = self._belief(feat, state["prev"], {"msg": msg, "msg_or": msg_or, "act": act, "noise": noise})
+        return {"inf": inf, "prev": particles, "msg_or": msg_or, "n": n, "t": state["t"] + 1, "particles": particles,
+                "noise": noise}
+
+    def select_streams(self, state: dict, idx: Tensor) -> dict:
+        """A belief state whose stream i continues stream ``idx[i]`` (its history: inference state,
+        last particles, dialogue summary); each stream keeps its own sampling noise."""
+        out = dict(state)
+        out["inf"] = self.inference.select_state(state["inf"], idx)
+        for key in ("prev", "particles"):
+            if state.get(key) is not None:
+                out[key] = {k: v[idx] for k, v in state[key].items()}
+        if state.get("msg_or") is not None and state["msg_or"].shape[0] == len(idx):
+            out["msg_or"] = state["msg_or"][idx]
+        return out
+
+    @staticmethod
+    def fixed_noise(ctx: dict, key: str, make) -> Tensor:
+        """The episode's noise ``key`` of every particle, drawn by ``make()`` on first use."""
+        noise = ctx.setdefault("noise", {})
+        if key not in noise:
+            noise[key] = make()
+        return noise[key]
 
     def encode_step(self, inputs: dict[str, Tensor]) -> Tensor:
         """Embedding of one step's inference inputs, ``[streams, E]``."""

@@ -17,6 +17,7 @@ from leapt.spec import ModalitySpec
 class DeterministicModel(WorldModel):
     method = "baseline_d"
     inference_kind = "bigru"
+    deterministic = True  #: every particle is the same latent (LiveBelief computes one)
 
     def __init__(self, specs: list[ModalitySpec], cfg: ModelConfig):
         super().__init__(specs, cfg)

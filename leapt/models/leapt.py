@@ -106,13 +106,15 @@ class LeaptModel(WorldModel):
         return loss, metrics
 
     def _belief(self, feat: Tensor, prev: dict | None, ctx: dict[str, Tensor]) -> dict[str, Tensor]:
-        s = Gaussian.from_params(self.post_s(feat)).sample()
+        q_s = Gaussian.from_params(self.post_s(feat))
+        s = q_s.sample_with(self.fixed_noise(ctx, "s", lambda: torch.randn_like(q_s.mean)))
         n = s.shape[0]
         if prev is None:
             s_prev, h_prev, first = torch.zeros_like(s), torch.zeros(n, self.h_dim), torch.ones(n, 1)
         else:
             s_prev, h_prev, first = prev["s"], prev["h"], torch.zeros(n, 1)
-        h = self.h_prior(s, s_prev, h_prev, ctx["act"], ctx["msg"], ctx["msg_or"], first).sample()
+        p_h = self.h_prior(s, s_prev, h_prev, ctx["act"], ctx["msg"], ctx["msg_or"], first)
+        h = p_h.sample_gumbel(self.fixed_noise(ctx, "h", lambda: OneHotCategorical.gumbel_noise(tuple(p_h.probs.shape))))
         return {"s": s, "h": h}
 
     def world_latent(self, particles: dict[str, Tensor]) -> Tensor:

@@ -68,7 +68,8 @@ class MSSMModel(WorldModel):
         return torch.cat([e, torch.zeros_like(e)], -1)  # y is never available at test
 
     def _belief(self, feat: Tensor, prev: dict | None, ctx: dict[str, Tensor]) -> dict[str, Tensor]:
-        return {"z": Gaussian.from_params(self.post_z(feat)).sample()}
+        q = Gaussian.from_params(self.post_z(feat))
+        return {"z": q.sample_with(self.fixed_noise(ctx, "z", lambda: torch.randn_like(q.mean)))}
 
     def world_latent(self, particles: dict[str, Tensor]) -> Tensor:
         return particles["z"]

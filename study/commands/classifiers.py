@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from study.commands import print_help_action
 from study.errors import UserError
 from study.tasks import TASK_NAMES
 
@@ -21,29 +22,43 @@ def register(sub: argparse._SubParsersAction) -> None:
     tp.add_argument("--seed", type=int, default=0, help="random seed of renders and training (default 0)")
     tp.add_argument("--quiet", action="store_true", help="print only the accuracy table, not the epoch losses")
     tp.set_defaults(func=run)
-    p.set_defaults(func=_no_action(p))
+    p.set_defaults(func=print_help_action(p))
 
 
-def _no_action(parser: argparse.ArgumentParser):
-    def run_help(args: argparse.Namespace) -> int:
-        parser.print_help()
-        return 2
-
-    return run_help
 
 
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from study.classifiers import TARGET_ACCURACY, VIEWS, checkpoint_path, train_classifier
+    from study.classifiers import (
+        TARGET_ACCURACY,
+        VIEWS,
+        Classifier,
+        checkpoint_path,
+        train_classifier,
+    )
+    from study.outputs import check_output_dir
 
     if args.task != "all" and args.task not in TASK_NAMES:
         raise UserError(f"--task {args.task!r} is not a task; use one of {', '.join(TASK_NAMES)} or all")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a folder for the classifier checkpoints")
+    check_output_dir(out, "--out")
     torch.set_num_threads(1)  # the instrument is small; leave the other cores to training jobs
     tasks = TASK_NAMES if args.task == "all" else (args.task,)
+    for task in tasks:  # before any training: never overwrite a file that is not a classifier of ours
+        for view in VIEWS:
+            path = checkpoint_path(task, view, out)
+            if path.is_dir():
+                raise UserError(f"--out {out}: {path} is a folder; move it away or pass another --out")
+            if path.exists():
+                try:
+                    Classifier.load(path)
+                except (ValueError, RuntimeError, KeyError, OSError) as err:
+                    raise UserError(f"{path} exists and is not a classifier `leapt-study classifiers train` wrote "
+                                    f"({str(err).split(': ', 1)[-1].split(';')[0]}); nothing was changed; move it "
+                                    "away or pass another --out") from None
     log = None if args.quiet else print
     rows = []
     for task in tasks:

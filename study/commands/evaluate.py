@@ -22,9 +22,54 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seeds the episodes and the methods' sampling")
     p.add_argument("--out", default="results/evaluate", help="output folder (default results/evaluate)")
     p.add_argument("--figures", default=None, help="folder for results_*.png (default: --out), e.g. docs/img")
-    p.add_argument("--checkpoints", default="checkpoints", help="trained models and classifiers")
+    p.add_argument("--models", "--checkpoints", dest="models", default="models/pilot", metavar="DIR",
+                   help="trained models and classifiers: a shipped folder (default models/pilot) or a raw "
+                   "training folder such as checkpoints")
+    p.add_argument("--human-inputs", choices=["dialogue", "silent", "shared"], default="dialogue",
+                   help="what the belief-PT human streams are fed besides the rendered views: the task's rule "
+                   "with the dialogue (default; e.g. no robot action seen while away), the same without the "
+                   "dialogue (silent), or every robot input (shared)")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bars")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite results.csv, summary.md, meta.json or results_*.png that no evaluate wrote")
     p.set_defaults(func=run)
+
+
+FIGURES = ("results_kl.png", "results_false_belief.png", "results_pca.png", "results_samples.png")
+
+
+def check_outputs(out: Path, figures: Path | None, force: bool = False) -> None:
+    """Refuse, before any work, an --out/--figures that is a file, or files there that no earlier
+    `evaluate` wrote: results.csv (by its header), meta.json (by its fields) and, when that
+    meta.json is ours, summary.md and the figures it lists."""
+    import json
+
+    from study.evaluate import FIELDS
+    from study.outputs import check_output_dir, check_output_file
+
+    check_output_dir(out, "--out")
+    if figures is not None:
+        check_output_dir(figures, "--figures")
+    listed: set[Path] = set()
+    meta_ours = False
+    try:
+        meta = json.loads((out / "meta.json").read_text(encoding="utf-8"))
+        meta_ours = isinstance(meta, dict) and {"tasks", "methods", "particles", "eps"} <= set(meta)
+        if meta_ours and isinstance(meta.get("figures"), list):
+            listed = {Path(str(f)).resolve() for f in meta["figures"]}
+    except (OSError, ValueError):
+        pass
+    try:
+        with open(out / "results.csv", encoding="utf-8") as f:
+            csv_ours = f.readline().rstrip("\r\n") == ",".join(FIELDS)
+    except (OSError, ValueError):
+        csv_ours = False
+    for name, ours in (("results.csv", csv_ours), ("meta.json", meta_ours), ("summary.md", meta_ours)):
+        check_output_file(out / name, "--out", force=force, ours=ours, create_parent=True)
+    for name in FIGURES:
+        path = (figures or out) / name
+        check_output_file(path, "--figures" if figures is not None else "--out", force=force,
+                          ours=path.resolve() in listed, create_parent=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,10 +79,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1 or args.particles < 1:
         raise UserError("--episodes and --particles must be at least 1")
+    check_outputs(Path(args.out), Path(args.figures) if args.figures else None, args.force)
     tasks = TASKS if args.task == "all" else (args.task,)
     cfg = EvalConfig(tasks=tasks, methods=tuple(args.methods), episodes=args.episodes, particles=args.particles,
                      seed=args.seed, out=Path(args.out), figures=Path(args.figures) if args.figures else None,
-                     checkpoints=Path(args.checkpoints), progress=not args.no_progress)
+                     checkpoints=Path(args.models), progress=not args.no_progress,
+                     human_inputs=args.human_inputs)
     res = evaluate(cfg)
     print(res["summary"].split("## Per step")[0])
     print(f"results: {res['csv']}\nfigures: " + ", ".join(str(p) for p in res["figures"]))

@@ -15,6 +15,8 @@ from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
 from study.dialogue import episode_seed, run_dialogue_episode, write_rows
 from study.errors import UserError
+from study.outputs import check_output_file
+from study.protocol import MAX_EPISODES, MAX_SEED, id_problem
 
 LIVE_TASKS = ("fetch_tool", "table_assembly")
 
@@ -32,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--protocol", type=Path, default=None,
                    help="protocol file the log is bound to (its sha256 goes into the header); "
                         f"without it the log is '{UNBOUND}'")
-    p.add_argument("--force", action="store_true", help="overwrite an existing key log and its results")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an existing key log and its results and view files")
     p.set_defaults(func=run)
 
 
@@ -54,16 +57,22 @@ def run(args: argparse.Namespace) -> int:
 
     if args.task not in LIVE_TASKS:
         raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(LIVE_TASKS)}")
-    if args.episodes < 1:
-        raise UserError(f"--episodes must be at least 1, got {args.episodes}")
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        raise UserError(f"--episodes must be within 1..{MAX_EPISODES}, got {args.episodes}")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise UserError(f"--seed must be within 0..{MAX_SEED}, got {args.seed}")
+    if (problem := id_problem(args.participant)) is not None:
+        raise UserError(f"--participant {problem}")
     out: Path = args.out
+    if out.suffix != ".jsonl":
+        raise UserError(f"--out {out}: a key log is a .jsonl file (its results go beside it as .csv, "
+                        f"its view as .png); pass e.g. --out {out.with_suffix('.jsonl').name}")
     csv_path, view_path = out.with_suffix(".csv"), out.with_suffix(".png")
-    if not args.force:
-        for path in (out, csv_path):
-            if path.exists():
-                raise UserError(f"{path} exists; choose another --out or pass --force to overwrite it")
-    elif csv_path.exists():
-        csv_path.unlink()
+    for path in (out, csv_path, view_path):
+        check_output_file(path, "--out" if path == out else f"--out {out}: the file beside it,",
+                          force=args.force, create_parent=True)
+    if args.force:
+        csv_path.unlink(missing_ok=True)
     seeds = [episode_seed(args.seed, e) for e in range(args.episodes)]
     header = KeyLogHeader(task=args.task, participant=args.participant,
                           protocol_checksum=protocol_checksum(args.protocol),

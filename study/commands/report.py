@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from study.report import write_report
+from study.report import load_session, recording_problems, write_report
 from study.stats import PADJUST_METHODS
 
 
@@ -26,7 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Write the report and print where it went."""
+    """Write the report and print where it went (and any recording it links that is missing)."""
     md, page = write_report(args.dir, args.out, args.padjust)
     print(f"wrote {md}\nwrote {page}")
+    for problem in recording_problems(load_session(Path(args.dir)), Path(args.dir)):
+        print(f"warning: recording {problem}; the report links it anyway", file=sys.stderr)
     return 0

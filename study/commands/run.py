@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
+
+DEFAULT_MODELS = "models/pilot"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `run` sub-command."""
     p = sub.add_parser("run", help="run a study protocol: every participant, recordings, results, report",
-                       description="Run every participant of a protocol (trains missing models first), "
-                       "write one Rerun recording per participant, the tidy results table and the report. "
-                       "Re-running resumes: finished participants are skipped.")
+                       description="Run every participant of a protocol on trained models (the shipped "
+                       "models/pilot by default; nothing is trained), write one Rerun recording per participant, "
+                       "the tidy results table and the report. Re-running resumes: finished participants are skipped.")
     p.add_argument("protocol", help="protocol TOML file, e.g. protocols/pilot.toml")
     p.add_argument("--out", default=None, help="recordings folder (default recordings/<study id>)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
@@ -20,17 +24,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="override the protocol's study.seed, which seeds the methods' sampling "
                    "(participants keep their own seeds; key logs are bound to theirs)")
-    p.add_argument("--checkpoints", default="checkpoints",
-                   help="folder of trained models (default checkpoints; data/ beside it)")
+    p.add_argument("--models", "--checkpoints", dest="models", default=DEFAULT_MODELS, metavar="DIR",
+                   help=f"trained models: a shipped-format folder (default {DEFAULT_MODELS}) or a raw "
+                   "`leapt-study train` folder such as checkpoints")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument("--viewer", action="store_true",
+                      help="spawn a Rerun viewer (on 127.0.0.1) and stream the session to it as it runs")
+    live.add_argument("--connect", default=None, metavar="URL",
+                      help="stream to a viewer that is already running: a port or rerun+http://127.0.0.1:9876/proxy")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the study; print where the recordings and report are and how to open them."""
     from study.errors import UserError
+    from study.protocol import MAX_SEED
+    from study.recording import grpc_url, spawn_viewer, viewer_listening
     from study.session import run_study
 
-    if args.jobs < 1:
-        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
-    run_study(args.protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
-              seed=args.seed, checkpoints=args.checkpoints)
+    if not 1 <= args.jobs <= 256:
+        raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
+    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
+        raise UserError(f"--seed must be within 0..{MAX_SEED}, got {args.seed}")
+    stream = None
+    if args.connect is not None:
+        stream = grpc_url(args.connect)
+        if not viewer_listening(stream):
+            raise UserError(f"--connect {args.connect}: no Rerun viewer listens at {stream}; start one with "
+                            "`rerun --bind 127.0.0.1` or use --viewer")
+    elif args.viewer:
+        stream, _proc = spawn_viewer()  # its own process group: the window stays open after the run
+        print(f"streaming live to the Rerun viewer at {stream}")
+    out = run_study(args.protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
+                    seed=args.seed, checkpoints=args.models, stream=stream)
+    n = len(list(Path(out).glob("*.rrd")))
+    print(f"recordings: {out}/ ({n} .rrd files, results.csv, session.json)")
+    if not args.no_report:
+        print(f"report: {out}/report.html (and report.md)")
+    print(f"open them in the viewer: .venv/bin/leapt-study view {out}")
     return 0

@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from study import apa
-from study.stats import PADJUST_METHODS, RMAnalysis, analyze, read_csv
+from study.errors import UserError
+from study.outputs import atomic_write, check_output_file
+from study.stats import PADJUST_METHODS, SCHEMA, RMAnalysis, analyze, read_csv
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,7 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--missing", choices=["drop", "error"], default="drop",
                    help="subjects with a missing condition: drop and report (default) or refuse")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    p.add_argument("--out", help="write the output to this file instead of standard output")
+    p.add_argument("--out", help="write the output to this file instead of standard output "
+                   "(an existing file only if an earlier `stats` wrote it, or with --force)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.set_defaults(func=run)
 
 
@@ -63,8 +68,29 @@ def render_text(res: RMAnalysis) -> str:
     return "\n".join(parts) + "\n"
 
 
+def _earlier_output(path: Path) -> bool:
+    """True when `path` holds what an earlier `leapt-study stats` wrote (JSON or text)."""
+    try:
+        if path.stat().st_size > 50_000_000:
+            return False
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    if text.lstrip().startswith("{"):
+        try:
+            return json.loads(text).get("schema") == SCHEMA
+        except (ValueError, AttributeError):
+            return False
+    return "\nRepeated-measures ANOVA\n" in text and "\nFriedman: " in text
+
+
 def run(args: argparse.Namespace) -> int:
     """Read, validate, analyse, print."""
+    if args.out:
+        out = Path(args.out)
+        if out.exists() and Path(args.file).exists() and out.resolve() == Path(args.file).resolve():
+            raise UserError(f"--out {out} is the input file; choose another path for the output")
+        check_output_file(out, "--out", force=args.force, ours=out.is_file() and _earlier_output(out))
     df = read_csv(args.file)
     order = [o.strip() for o in args.order.split(",")] if args.order else None
     res = analyze(df, args.dv, args.within, args.subject, order=order, padjust=args.padjust,
@@ -73,8 +99,7 @@ def run(args: argparse.Namespace) -> int:
     text = (json.dumps(res.to_dict(), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
             if args.json else render_text(res))
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        atomic_write(args.out, text)
     else:
         sys.stdout.write(text)
     return 0

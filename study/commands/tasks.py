@@ -19,6 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     pp.add_argument("--out", default=None,
                     help="PNG to write (default docs/img/preview_<task>.png); with --task all, a folder")
     pp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pp.add_argument("--force", action="store_true",
+                    help="overwrite an existing --out file (the default docs/img previews are always rewritten)")
     pp.set_defaults(func=run_preview)
     p.set_defaults(func=run_list)
 
@@ -38,13 +40,20 @@ def run_list(args: argparse.Namespace) -> int:
 def run_preview(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from study.outputs import check_output_dir, check_output_file
     from study.preview import write_preview
 
+    def target(task: str, path: Path) -> Path:  # the project's own previews are rewritten; others need --force
+        ours = path.resolve() == Path(f"docs/img/preview_{task}.png").resolve()
+        return check_output_file(path, "--out", force=args.force, ours=ours, create_parent=True)
+
     if args.task == "all":
-        folder = Path(args.out or "docs/img")
+        folder = check_output_dir(Path(args.out or "docs/img"), "--out")
+        paths = {task: target(task, folder / f"preview_{task}.png") for task in TASK_NAMES}
         for task in TASK_NAMES:
-            print(f"wrote {write_preview(task, folder / f'preview_{task}.png', args.seed)}")
+            print(f"wrote {write_preview(task, paths[task], args.seed)}")
         return 0
-    out = write_preview(args.task, args.out or f"docs/img/preview_{args.task}.png", args.seed)
+    path = target(args.task, Path(args.out or f"docs/img/preview_{args.task}.png"))
+    out = write_preview(args.task, path, args.seed)
     print(f"wrote {out}")
     return 0

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from leapt.models import METHODS
-    from study.training import train_task_models
+    from study.training import run_checks, train_task_models
 
     if args.epochs is not None and args.epochs <= 0:
         raise UserError(f"--epochs must be positive, got {args.epochs}")
@@ -48,7 +48,40 @@ def run(args: argparse.Namespace) -> int:
     data = Path(args.data) if args.data else Path("data") / args.task
     out = Path(args.out) if args.out else Path("checkpoints") / args.task
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]
+    check_out(out, methods)
     # An explicit --data must exist; the default folder is collected when missing.
     train_task_models(args.task, methods, args.preset, data, out, seed=args.seed, epochs=args.epochs,
                       resume=not args.no_resume, collect_if_missing=args.data is None)
+    # ends with the check table (codebook purity, posterior reconstructions, held-out loss)
+    run_checks(args.task, methods, data, out)
     return 0
+
+
+def check_out(out: Path, methods: list[str]) -> None:
+    """Refuse, before any work, an --out that is a file, or a `<method>.pt` / `checks.json` there
+    that `leapt-study train` did not write (with or without --no-resume, which would overwrite it)."""
+    import json
+
+    from leapt.train import CheckpointError, read_checkpoint
+    from study.outputs import check_output_dir
+
+    check_output_dir(out, "--out")
+    for m in methods:
+        path = out / f"{m}.pt"
+        if path.is_dir():
+            raise UserError(f"--out {out}: {path} is a folder; move it away or pass another --out")
+        if path.exists():
+            try:
+                read_checkpoint(path)
+            except CheckpointError as err:  # names the file and says to delete it; nothing is changed
+                raise UserError(str(err)) from None
+    checks = out / "checks.json"
+    if checks.exists():
+        try:
+            data = json.loads(checks.read_text(encoding="utf-8"))
+            ours = isinstance(data, dict) and all(isinstance(v, dict) and "method" in v for v in data.values())
+        except (OSError, ValueError):
+            ours = False
+        if not ours:
+            raise UserError(f"{checks} exists and was not written by `leapt-study train`; nothing was changed; "
+                            "move it away or pass another --out")

@@ -11,6 +11,7 @@ A step happens in this order, the same in data collection and in study sessions:
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -40,6 +41,16 @@ class Truth:
 
 
 @dataclass
+class CollectionPlan:
+    """One training episode: its kind, reset options and ``act(step) -> (action, query, answer)``
+    (answer None: the honest answer)."""
+
+    kind: str
+    options: dict
+    act: Callable[[Step], tuple[str, str, str | None]]
+
+
+@dataclass
 class Step:
     """Everything the world gives at one step."""
 
@@ -65,6 +76,9 @@ class Task(ABC):
     label_classes: tuple[str, ...]
     hidden_geoms: tuple[str, ...]  # geoms whose visibility defines "can see"
     occluder_in_world_view: bool = False  # hide group 2 in the task-complete view
+    #: the hidden state never changes within an episode (belief PT may then resample human streams
+    #: with the robot particles, leapt.live.LiveBelief(resample_streams=...))
+    static_hidden_state: bool = False
 
     def __init__(self, size: int = 64, seg_size: int = 128) -> None:
         self.size, self.seg_size = size, seg_size
@@ -238,6 +252,24 @@ class Task(ABC):
     def collection_options(self, rng: np.random.Generator) -> dict:
         """Reset options used for random-action data collection (default: none)."""
         return {}
+
+    def collection_plan(self, rng: np.random.Generator, index: int) -> CollectionPlan:
+        """How training episode ``index`` is collected: reset options and the robot's behaviour.
+
+        The default is a random-action episode; tasks override it to balance the hidden state by
+        ``index`` and to mix in the session's own policy and the test conditions (SPEC §4)."""
+        return CollectionPlan("random", self.collection_options(rng), lambda step: (*self.random_action(rng), None))
+
+    def human_stream_inputs(self, step: Step, dialogue: bool = True) -> dict[str, np.ndarray]:
+        """Inference inputs that belief-PT human streams receive instead of the robot's.
+
+        With ``dialogue`` (the default, chosen by measurement: docs/MODELS.md, "What the human
+        streams are fed") the human hears the robot's query and knows the answer they gave, so
+        the streams get the robot's message and query; without it they get none (message
+        "nothing", query "none"). Tasks override this for what the human does not perceive."""
+        if dialogue:
+            return {}
+        return {"message": self.vocab.encode_answer("nothing"), "query": self.vocab.encode_query("none")}
 
     # ---- modality description for the models ----------------------------------------------
     def modality_specs(self) -> list[ModalitySpec]:

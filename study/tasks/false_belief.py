@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from study.tasks import scene
-from study.tasks.base import Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
 from study.tasks.vocab import Vocab
 
 SIDES = ("left", "right")
@@ -22,6 +22,7 @@ POSES = {  # eye, target
     "behind": (np.array([0.0, 0.8, 1.15]), np.array([0.0, 0.0, 0.78])),
     "away": (np.array([2.2, -1.0, 1.5]), np.array([3.2, -1.6, 1.4])),
 }
+POSES_ORDER = tuple(POSES)
 FRONT_BOX_AT = 1  # the human's default schedule: at the front for the first step only
 
 
@@ -79,15 +80,18 @@ class FalseBelief(Task):
 
     # ---- state ----------------------------------------------------------------------------
     def reset_state(self, rng: np.random.Generator, drill_box: str | None = None, red_side: int | None = None,
-                    switch_at: int | None = None, robot_pose: str = "behind",
-                    human_schedule: tuple[str, ...] | None = None) -> None:
-        """`switch_at`: the step at which a session swaps the boxes (None: never, by itself)."""
+                    robot_pose: str = "behind", human_schedule: tuple[str, ...] | None = None,
+                    robot_schedule: tuple[str, ...] | None = None) -> None:
+        """Only the robot swaps the boxes (action `swap_boxes`), in training and at test alike.
+
+        `human_schedule` / `robot_schedule`: each agent's pose per step (the robot's schedule lets
+        training data walk the robot away as the human does at test; its own moves override it)."""
         colours = tuple(BOX_COLOURS)
         self.drill_box = drill_box or colours[int(rng.integers(2))]
         red = int(rng.integers(2)) if red_side is None else int(red_side)
         self.box_side = {"red": red, "green": 1 - red}
-        self.switch_at = switch_at
-        self.robot_pose = robot_pose
+        self.robot_schedule = robot_schedule
+        self.robot_pose = robot_schedule[0] if robot_schedule else robot_pose
         self.human_schedule = human_schedule or tuple(
             "front" if t < FRONT_BOX_AT else "away" for t in range(self.T))
         self.human_pose = self.human_schedule[0]
@@ -121,11 +125,13 @@ class FalseBelief(Task):
 
     # ---- world ----------------------------------------------------------------------------
     def act(self, robot_action: str) -> None:
-        if robot_action == "swap_boxes" or (self.switch_at is not None and self.t == self.switch_at):
+        if robot_action == "swap_boxes":
             self.box_side = {c: 1 - s for c, s in self.box_side.items()}
             self.swaps += 1
-        elif robot_action in ("move_front", "move_behind"):
+        if robot_action in ("move_front", "move_behind"):
             self.robot_pose = "front" if robot_action == "move_front" else "behind"
+        elif self.robot_schedule:
+            self.robot_pose = self.robot_schedule[min(self.t, self.T - 1)]
         self.human_pose = self.human_schedule[min(self.t, self.T - 1)]
         self._place()
 
@@ -164,3 +170,30 @@ class FalseBelief(Task):
 
     def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
         return self.robot_actions[int(rng.integers(len(self.robot_actions)))], "none"
+
+    def human_stream_inputs(self, step: Step, dialogue: bool = True) -> dict[str, np.ndarray]:
+        """Away from the boxes the human does not see what the robot does: its action is idle."""
+        out = super().human_stream_inputs(step, dialogue)
+        if step.truth.state["human_pose"] == "away":
+            out["prev_action"] = np.eye(len(self.robot_actions), dtype=np.float32)[0]
+        return out
+
+    def collection_plan(self, rng: np.random.Generator, index: int) -> CollectionPlan:
+        """Drill box and box order by episode index (balanced). 30 %: the robot plays the human's
+        part (front at t = 0, then away, as the human at test; idle); 30 %: the test condition
+        (robot behind, the human front then away, the robot swaps the boxes at t = 1 or 2 in half
+        of them); 40 %: random start pose (front, behind, away) and random actions."""
+        options = {"drill_box": tuple(BOX_COLOURS)[index % 2], "red_side": (index // 2) % 2}
+        u = rng.random()
+        if u < 0.3:
+            schedule = tuple("front" if t < FRONT_BOX_AT else "away" for t in range(self.T))
+            options.update(robot_schedule=schedule, human_schedule=tuple(
+                POSES_ORDER[int(rng.integers(3))] for _ in range(self.T)))
+            return CollectionPlan("as_human", options, lambda step: ("idle", "none", None))
+        if u < 0.6:
+            swap_at = int(rng.integers(1, 3)) if rng.random() < 0.5 else -1
+            options.update(robot_pose="behind")
+            return CollectionPlan("test", options,
+                                  lambda step: ("swap_boxes" if step.t == swap_at else "idle", "none", None))
+        options.update(robot_pose=POSES_ORDER[int(rng.integers(3))])
+        return CollectionPlan("random", options, lambda step: (*self.random_action(rng), None))

@@ -12,7 +12,7 @@ import functools
 import numpy as np
 
 from study.tasks import scene
-from study.tasks.base import Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
 from study.tasks.vocab import Vocab
 
 TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine", "blue_machine")
@@ -121,6 +121,7 @@ class FetchTool(Task):
     human_actions = ("idle",)
     label_name = "tool"
     label_classes = TOOLS
+    static_hidden_state = True  # the instruction on the screen is fixed for the episode
 
     def worldbody_xml(self) -> str:
         desk = "0.55 0.45 0.35 1"
@@ -227,6 +228,52 @@ class FetchTool(Task):
     # ---- data collection ------------------------------------------------------------------
     def collection_options(self, rng: np.random.Generator) -> dict:
         return {"swap_roles": bool(rng.random() < 0.2), "jitter": 0.05}
+
+    def collection_answer(self, rng: np.random.Generator, query: str) -> str:
+        """What the collected human says: honest, sometimes coarser (15 %) or nothing (5 %)."""
+        honest = self.honest_answer(query)
+        if query == "none" or honest == "nothing":
+            return honest
+        u = rng.random()
+        if u < 0.05:
+            return "nothing"
+        coarser = self.vocab.coarser.get(honest, ())
+        if coarser and u < 0.20:
+            return str(coarser[int(rng.integers(len(coarser)))])
+        return honest
+
+    def collection_plan(self, rng: np.random.Generator, index: int) -> CollectionPlan:
+        """Tool by episode index (balanced); roles swapped in 20 % so the robot sees the screen
+        from the human's seat; half the episodes run the session policy (both question orders,
+        sometimes after a silent first step as in the evaluation, 10 % random actions), half are
+        random actions with queries at 75 % of steps."""
+        from study.robot import FetchToolPolicy
+
+        options = {"instruction": index % len(TOOLS), "swap_roles": bool(rng.random() < 0.2),
+                   "jitter": float(rng.choice([0.0, 0.05]))}
+        if rng.random() < 0.5:
+            def act_random(step: Step) -> tuple[str, str, str]:
+                action, _ = self.random_action(rng)
+                query = self.vocab.queries[1 + rng.integers(3)] if rng.random() < 0.75 else "none"
+                return action, query, self.collection_answer(rng, query)
+
+            return CollectionPlan("random", options, act_random)
+        order = ("colour", "type") if rng.random() < 0.5 else ("type", "colour")
+        policy = FetchToolPolicy(TOOLS, order=order)
+        silent_first = rng.random() < 0.5
+
+        def act_session(step: Step) -> tuple[str, str, str]:
+            if silent_first and step.t == 0:
+                action, query = "idle", "none"
+            else:
+                action, query = policy.act(step)
+                if rng.random() < 0.1:
+                    action = self.random_action(rng)[0]
+                if query == "none" and rng.random() < 0.3:
+                    query = self.vocab.queries[1 + rng.integers(3)]
+            return action, query, self.collection_answer(rng, query)
+
+        return CollectionPlan("session", options, act_session)
 
     def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
         u = rng.random()

@@ -14,7 +14,9 @@ import numpy as np
 GROUP_STATIC, GROUP_OBJECTS, GROUP_OCCLUDER, GROUP_ROBOT, GROUP_HUMAN = 0, 1, 2, 3, 4
 GROUP_WORLD_MARKER = 5  # legible markers drawn only in the task-complete (world) view
 AGENT_GROUP = {"robot": GROUP_ROBOT, "human": GROUP_HUMAN}
-AGENT_RGBA = {"robot": "0.55 0.6 0.68 1", "human": "0.9 0.7 0.55 1"}
+# Both agents look alike: d_chi learns the other agent's figure from the robot's views of the
+# human, and at test renders the robot as the human sees it (different figures were drawn wrongly).
+AGENT_RGBA = {"robot": "0.7 0.66 0.6 1", "human": "0.7 0.66 0.6 1"}
 PARKED = np.array([0.0, 0.0, -20.0])  # where unused objects wait, far below the floor
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from study.tasks import scene
-from study.tasks.base import Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
 from study.tasks.vocab import Vocab
 
 GRID = 0.04  # table and hole positions lie on this grid
@@ -20,7 +20,7 @@ BINS = (("aligned", 0.0, 0.02), ("small", 0.02, 0.08), ("medium", 0.08, 0.16), (
 BIN_CLASSES = ("left_large", "left_medium", "left_small", "aligned", "right_small", "right_medium", "right_large")
 TABLE_Z, SEATED_Z, BASE_TOP = 0.68, 0.6, 0.3
 MARKER_Z = 0.8  # height of the world-view markers (above the backdrop at MARKER_Z - 0.1)
-AGENT_Y = {"robot": 0.8, "human": -0.8}
+AGENT_Y = {"robot": 0.8, "human": -0.8}  # far and near side; `swap_sides` exchanges them
 AGENT_Z_RANGE = (0.38, 1.35)
 AGENT_X_RANGE = (-0.45, 0.45)
 MOVE = 0.0667  # agent move step in data collection
@@ -35,6 +35,17 @@ def d_bin(d: float) -> str:
                 return "aligned"
             return f"{'right' if d > 0 else 'left'}_{name}"
     raise ValueError(f"distance {d} outside every bin")
+
+
+def marker_x(d: float) -> float:
+    """Where the task-complete view draws the hole marker for offset d (the peg marker is at 0).
+
+    A monotone map of the grid offset k = d / GRID that puts neighbouring answer bins 3.5-8 px
+    apart in the 64-px view (d itself put them 2.8 px apart and blurred samples split between
+    neighbours); offsets in the "large" bin are compressed, their bin is what is asked."""
+    k = int(round(abs(d) / GRID))
+    x = {0: 0.0, 1: 0.11, 2: 0.2, 3: 0.25}.get(k, 0.32 + 0.006 * (k - 4))
+    return float(np.sign(d) * x)
 
 
 def _vocab() -> Vocab:
@@ -77,9 +88,12 @@ class TableAssembly(Task):
             scene.box_geom("wall", "0 -2.2 1.2", "3 0.02 1.2", "0.82 0.84 0.88 1", group=0),
             scene.box_geom("wall2", "0 2.2 1.2", "3 0.02 1.2", "0.86 0.82 0.78 1", group=0),
             # The task-complete view is a schematic seen from above: a backdrop that fills the
-            # frame, the peg as a red bar (upper half) and the hole as a blue bar (lower half), so
-            # their horizontal offset is d. Only the world camera draws these markers.
+            # frame, the peg as a red bar in the middle (upper half) and the hole as a blue bar
+            # (lower half) at marker_x(d), so their horizontal offset shows d's answer bin
+            # legibly. Only the world camera draws these markers.
             scene.box_geom("world_backdrop", f"0 0 {MARKER_Z - 0.1}", "0.6 0.6 0.003", "0.55 0.55 0.58 1",
+                           group=scene.GROUP_WORLD_MARKER),
+            scene.box_geom("peg_marker", f"0 0.2 {MARKER_Z}", "0.03 0.2 0.003", "0.95 0.15 0.1 1",
                            group=scene.GROUP_WORLD_MARKER),
             scene.fixed_camera("world", np.array([0.0, -0.001, 1.45]), np.array([0.0, 0.0, 0.3]), 0.9,
                                 orthographic=True),
@@ -87,23 +101,24 @@ class TableAssembly(Task):
         hole = f"""<body name="hole" mocap="true" pos="0 0 -20">
               {scene.box_geom("socket", "0 0 0.025", "0.035 0.035 0.025", "0.1 0.2 0.85 1")}
               {scene.box_geom("socket_mouth", "0 0 0.051", "0.018 0.018 0.001", "0.02 0.02 0.05 1")}
-              {scene.box_geom("hole_marker", f"0 -0.2 {MARKER_Z - BASE_TOP}", "0.04 0.2 0.003",
-                              "0.1 0.2 0.85 1", group=scene.GROUP_WORLD_MARKER)}
+            </body>
+            <body name="hole_marker" mocap="true" pos="0 0 -20">
+              {scene.box_geom("hole_marker", "0 0 0", "0.03 0.2 0.003", "0.1 0.2 0.85 1",
+                              group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         table = f"""<body name="table" mocap="true" pos="0 0 -20">
               {scene.box_geom("tabletop", "0 0 0", "0.45 0.44 0.02", wood, group=scene.GROUP_OCCLUDER)}
               <geom name="peg" type="cylinder" fromto="0 0 -0.02 0 0 -0.24" size="0.03"
                     rgba="0.9 0.15 0.1 1" group="1" contype="0" conaffinity="0"/>
-              {scene.box_geom("peg_marker", f"0 0.2 {MARKER_Z - TABLE_Z}", "0.04 0.2 0.003",
-                              "0.95 0.15 0.1 1", group=scene.GROUP_WORLD_MARKER)}
             </body>"""
         return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
 
     # ---- state ----------------------------------------------------------------------------
     def reset_state(self, rng: np.random.Generator, hole: int | None = None, table_x: float | None = 0.0,
                     robot: tuple[float, float] = (0.0, 1.25), human: tuple[float, float] = (0.0, 0.45),
-                    human_moves: bool = False) -> None:
-        """`robot` and `human` are (x, z) eye positions on the far and near side.
+                    human_moves: bool = False, swap_sides: bool = False) -> None:
+        """`robot` and `human` are (x, z) eye positions on the far and near side (exchanged by
+        `swap_sides`, so that the robot's data shows the human's side of the table).
 
         By default the robot brings the tabletop to the middle of the base (table_x = 0), so
         |d| <= 0.24 and the peg can be aligned within an episode; `table_x=None` draws it.
@@ -115,6 +130,7 @@ class TableAssembly(Task):
         self.table_x = float(np.round(table_x, 4))
         self.agent_xz = {"robot": np.array(robot, float), "human": np.array(human, float)}
         self.human_moves = human_moves
+        self.agent_y = {"robot": AGENT_Y["human"], "human": AGENT_Y["robot"]} if swap_sides else dict(AGENT_Y)
         self.assembled = False
         self.answers: list[str] = []
         # Beliefs are over the hole position (static); d's distribution follows from table_x.
@@ -126,8 +142,9 @@ class TableAssembly(Task):
     def _place(self) -> None:
         z = SEATED_Z if self.assembled else TABLE_Z
         self.set_mocap("table", np.array([self.table_x, 0.0, z]))
+        self.set_mocap("hole_marker", np.array([marker_x(self.d), -0.2, MARKER_Z]))
         for agent, (x, ez) in self.agent_xz.items():
-            eye = np.array([x, AGENT_Y[agent], ez])
+            eye = np.array([x, self.agent_y[agent], ez])
             # Look at the gap under the table from low seats, at the tabletop from high ones.
             target = np.array([x * 0.5, 0.0, 0.42 if ez < 0.8 else 0.55])
             self.place_agent(agent, eye, target)
@@ -208,7 +225,8 @@ class TableAssembly(Task):
         return Truth(
             state={"table_x": self.table_x, "hole_x": self.hole_x, "d": self.d, "assembled": self.assembled,
                    "robot_xz": self.agent_xz["robot"].round(4).tolist(),
-                   "human_xz": self.agent_xz["human"].round(4).tolist(), "answers": list(self.answers)},
+                   "human_xz": self.agent_xz["human"].round(4).tolist(), "answers": list(self.answers),
+                   "swap_sides": self.agent_y["robot"] != AGENT_Y["robot"]},
             visible=dict(visible),
             classes=list(BIN_CLASSES),
             label=BIN_CLASSES.index(d_bin(self.d)),
@@ -228,3 +246,57 @@ class TableAssembly(Task):
         action = self.robot_actions[rng.integers(len(self.robot_actions))]
         query = "where" if rng.random() < 0.6 else "none"
         return action, query
+
+    def collection_answer(self, rng: np.random.Generator, query: str) -> str:
+        """Honest, or (15 %) the coarser answer a participant may give."""
+        honest = self.honest_answer(query)
+        coarser = self.vocab.coarser.get(honest, ())
+        return str(coarser[0]) if coarser and rng.random() < 0.15 else honest
+
+    def collection_plan(self, rng: np.random.Generator, index: int) -> CollectionPlan:
+        """The starting d-bin by episode index (balanced over the 7 bins); half the episodes are
+        the session's condition (table at 0, robot high on the far side, human low on the near
+        side, the session policy with 10 % random table moves), half of those with the sides
+        exchanged (the robot low on the near side, where the human sits at test, aligning by its
+        own view while the high human cannot see); the other half random poses and actions."""
+        from study.robot import TableAssemblyPolicy
+
+        b = BIN_CLASSES[index % len(BIN_CLASSES)]
+
+        def hole_in_bin(table_x: float) -> int:
+            fits = [i for i, h in enumerate(HOLE_VALUES) if d_bin(round(float(h) - table_x, 4)) == b]
+            return int(rng.choice(fits)) if fits else int(rng.integers(len(HOLE_VALUES)))
+
+        if rng.random() < 0.5:
+            options = self.collection_options(rng)
+            # a (hole, table) pair whose d lies in the episode's bin, the table anywhere in reach
+            reach = np.round(np.arange(-9, 10) * GRID, 4)
+            pairs = [(i, float(tx)) for i, h in enumerate(HOLE_VALUES) for tx in reach
+                     if d_bin(round(float(h) - float(tx), 4)) == b]
+            hole, table_x = pairs[int(rng.integers(len(pairs)))]
+            options.update(hole=hole, table_x=table_x, swap_sides=bool(rng.random() < 0.5))
+
+            def act_random(step: Step) -> tuple[str, str, str]:
+                action = self.robot_actions[rng.integers(len(self.robot_actions))]
+                query = "where" if rng.random() < 0.8 else "none"
+                return action, query, self.collection_answer(rng, query)
+
+            return CollectionPlan("random", options, act_random)
+        swapped = bool(rng.random() < 0.4)
+        options = {"hole": hole_in_bin(0.0), "table_x": 0.0, "robot": (0.0, 1.25), "human": (0.0, 0.45)}
+        if swapped:
+            options.update(robot=(0.0, 0.45), human=(0.0, 1.25), swap_sides=True)
+        policy = TableAssemblyPolicy()
+
+        def act_session(step: Step) -> tuple[str, str, str]:
+            if swapped:  # the robot sees the hole itself and aligns by its own view
+                d = self.d
+                action = "push_down" if abs(d) < 1e-6 else ("table_right" if d > 0 else "table_left")
+                query = "where"
+            else:
+                action, query = policy.act(step)
+            if rng.random() < 0.1:
+                action = ("idle", "table_left", "table_right")[int(rng.integers(3))]
+            return action, query, self.collection_answer(rng, query)
+
+        return CollectionPlan("session", options, act_session)

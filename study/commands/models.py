@@ -1,0 +1,122 @@
+"""`leapt-study models`: export trained checkpoints into the shipped folder, and verify a folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from study.commands import print_help_action
+from study.errors import UserError
+from study.tasks import TASK_NAMES
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `models` sub-command (`export`, `verify`)."""
+    p = sub.add_parser("models", help="export trained models to models/pilot (safetensors + sidecars); verify them",
+                       description="The shipped models: `export` converts finished training checkpoints into "
+                       "weights-only safetensors files with JSON sidecars; `verify` loads a folder, checks "
+                       "checksums and staleness, and re-computes the held-out figures.")
+    msub = p.add_subparsers(dest="models_command", metavar="ACTION")
+    ep = msub.add_parser("export", help="convert checkpoints/<task>/*.pt and checkpoints/classifiers/ into --out")
+    ep.add_argument("--from", dest="src", default="checkpoints", help="training folder (default checkpoints)")
+    ep.add_argument("--out", default="models/pilot", help="shipped folder to write (default models/pilot)")
+    ep.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
+    ep.add_argument("--data", default=None,
+                    help="dataset folder of the task trained on (default <from>/../data/<task>; one task only)")
+    ep.add_argument("--dtype", default="bfloat16", choices=("bfloat16", "float32"),
+                    help="world-model weights (default bfloat16; classifiers stay float32)")
+    ep.set_defaults(func=export)
+    vp = msub.add_parser("verify", help="load every model of a folder, check it, and re-compute its held-out figures")
+    vp.add_argument("--models", default="models/pilot", help="shipped folder (default models/pilot)")
+    vp.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
+    vp.set_defaults(func=verify)
+    p.set_defaults(func=print_help_action(p))
+
+
+
+
+def _tasks(value: str) -> tuple[str, ...]:
+    if value != "all" and value not in TASK_NAMES:
+        raise UserError(f"--task {value!r} is not a task; use one of {', '.join(TASK_NAMES)} or all")
+    return TASK_NAMES if value == "all" else (value,)
+
+
+def export(args: argparse.Namespace) -> int:
+    """Export, then print the folder's size against the 40 MB limit (exit 1 above it)."""
+    import torch
+
+    from study import shipped
+
+    torch.set_num_threads(1)
+    tasks = _tasks(args.task)
+    if args.data is not None and len(tasks) > 1:
+        raise UserError("--data names one task's dataset; pass --task too")
+    src, out = Path(args.src), Path(args.out)
+    if not src.is_dir():
+        raise UserError(f"--from {src}: no such training folder; train with `leapt-study train --preset pilot --task T` first")
+    for task in tasks:
+        shipped.export_task(task, src, out, Path(args.data) if args.data else None, dtype=args.dtype)
+    return _print_size(out)
+
+
+def _print_size(out: Path) -> int:
+    from study import shipped
+
+    size = shipped.folder_bytes(out)
+    limit = shipped.SIZE_LIMIT_BYTES
+    print(f"{out}: {size / 2**20:.1f} MiB in all (limit {limit / 2**20:.0f} MiB)")
+    if size > limit:
+        print(f"{out}: over the size limit; export with --dtype bfloat16 or ship fewer models")
+        return 1
+    return 0
+
+
+def verify(args: argparse.Namespace) -> int:
+    """Load and check every shipped model; re-compute the held-out figures; print a table."""
+    import torch
+
+    from study import shipped
+    from study.tasks import make_task
+
+    torch.set_num_threads(1)
+    folder = Path(args.models)
+    if not shipped.is_shipped(folder):
+        raise UserError(f"{folder}: no shipped models here; run `make models` (or `leapt-study models export`)")
+    problems = []
+    print(f"{'task':<16}{'model':<20}{'dtype':<10}{'MiB':>6}  held-out (sidecar -> now)")
+    for task in _tasks(args.task):
+        t = make_task(task)
+        specs = t.modality_specs()
+        t.close()
+        sample = shipped.load_heldout(folder, task)
+        for name in shipped.WORLD_NAMES:
+            module, sidecar = shipped.load_world(folder, task, name, specs)
+            want = sidecar["heldout"]["sample"]["metrics"]
+            got = shipped.world_figures(module, sample, sidecar)
+            off = shipped.figures_agree(got, want)
+            if off:
+                problems.append(f"{task}/{name}: held-out {off} do not reproduce")
+            shown = ", ".join(f"{k} {want[k]:.3g}->{got.get(k, float('nan')):.3g}" for k in list(want)[:3])
+            print(f"{task:<16}{name:<20}{sidecar['weights']['dtype']:<10}{sidecar['weights']['bytes'] / 2**20:>6.2f}  {shown}")
+        for view in shipped.CLASSIFIER_VIEWS:
+            clf = shipped.load_classifier(folder, task, view)
+            acc, want = classifier_check(folder, task, view, clf)
+            if acc < want - shipped.ACCURACY_TOLERANCE:
+                problems.append(f"{task}/{shipped.classifier_name(view)}: accuracy {acc:.3f} on fresh held-out renders, sidecar {want:.3f}")
+            side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
+            print(f"{task:<16}{shipped.classifier_name(view):<20}{side['weights']['dtype']:<10}"
+                  f"{side['weights']['bytes'] / 2**20:>6.2f}  accuracy {want:.4f}->{acc:.4f}")
+    code = _print_size(folder)
+    for p in problems:
+        print(f"FAILED {p}; run `make models`")
+    return 1 if problems else code
+
+
+def classifier_check(folder: Path, task: str, view: str, clf) -> tuple[float, float]:
+    """(accuracy on the first renders of the classifier's held-out stream, the sidecar's accuracy)."""
+    from study import shipped
+    from study.classifiers import evaluate_accuracy, render_set
+
+    side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
+    x, y = render_set(task, view, shipped.CLASSIFIER_CHECK_PER_CLASS, int(side["heldout"]["render_seed"]))
+    return evaluate_accuracy(clf, x, y), float(side["heldout"]["accuracy"])
