@@ -13,7 +13,7 @@ export MUJOCO_GL ?= egl
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[test]'
+	$(VENV)/bin/pip install --quiet -e '.[test,cluster]'
 	touch $(STAMP)
 
 # The pilot study on the shipped models (nothing is trained); prints where the recordings and the

@@ -6,7 +6,10 @@ Measures, per step and summed over the four methods: (a) ``observe`` (the robot'
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
 human inference) plus ``sample_world`` and ``predict_human_view``. The shipped models (or
 ``--models DIR``, also a raw checkpoints/ folder) are used when present (the latency does not depend on the weights). One thread; the PT mode is timed in
-fp32 and with bf16 autocast.
+fp32 and with bf16 autocast. The last row is the baseline measured in the same run: the bf16 step
+with Baseline-D's single latent decoded, rendered and tracked N times, as before `LiveBelief`
+computed one copy for a deterministic model; timings here move 2x between runs, the ratio is the
+figure.
 """
 
 from __future__ import annotations
@@ -64,11 +67,15 @@ def main() -> None:
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
     T = ds.T
     results = {}
-    for mode in ("observe", "observe+PT", "observe+PT bf16"):
+    modes = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N")
+    for mode in modes:
         per = {m: [] for m in METHODS}
         total = []
         for e in range(args.episodes):
             lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe", bf16="bf16" in mode) for m in METHODS}
+            if mode == "PT bf16, D x N":  # the baseline: Baseline-D's one latent computed N times, as before
+                lives["baseline_d"].m = args.n
+                lives["baseline_d"].reset()
             for t in range(T):
                 step = {k: v[e, t] for k, v in ds.arrays.items()}
                 t_all = time.perf_counter()
@@ -86,6 +93,9 @@ def main() -> None:
     for mode, (per, total) in results.items():
         row = " ".join(f"{1000 * np.median(per[m][1:]):18.1f}" for m in METHODS)
         print(f"{mode:16s} {row} {1000 * np.median(total[1:]):10.1f} {1000 * np.percentile(total[1:], 90):8.1f}")
+    new, old = np.median(results["observe+PT bf16"][1][1:]), np.median(results["PT bf16, D x N"][1][1:])
+    print(f"ratio, the session step (observe+PT bf16) / the same with Baseline-D computed N times, "
+          f"same run: {new / old:.2f} (target <= 50 ms on a quiet machine)")
 
 
 if __name__ == "__main__":

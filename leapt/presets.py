@@ -42,7 +42,7 @@ _PAPER = {
 }
 # Pilot: data that covers the test (balanced, the session policy mixed in; study.collect sizes),
 # as many steps as fit 15 minutes for all five models of a task on this 2-core CPU (SPEC §8):
-# Fetch-Tool 1,690 steps, Table-Assembly ~880 (T = 10 costs twice per step), False-Belief 1,350.
+# Fetch-Tool 1,700 steps, Table-Assembly 884 (T = 10 costs twice per step), False-Belief 1,350.
 _PILOT = {
     "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", episodes=1200, epochs=25, pt_epochs=20, lr=6e-4, ckpt_every=2),
     "table_assembly": replace(_PAPER["table_assembly"], name="pilot", episodes=1200, epochs=13, pt_epochs=10, lr=6e-4, ckpt_every=1),

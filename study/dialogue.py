@@ -37,13 +37,16 @@ class DialogueStep:
 
 
 def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
-                   seed: int) -> Iterator[DialogueStep]:
-    """The steps of one episode of ``task`` (reset with ``seed``), the reset step first.
+                   seed: int, options: dict[str, Any] | None = None) -> Iterator[DialogueStep]:
+    """The steps of one episode of ``task`` (reset with ``seed`` and the task's reset ``options``,
+    e.g. the human's pose), the reset step first.
 
     Per step the policy picks (action, query); if it asks, the task builds the human seat's
-    prompt and the participant answers; the task steps with that answer.
+    prompt and the participant answers; the task steps with that answer. The policy acts on a
+    step only after the caller has handled it (a generator), so a policy may read beliefs the
+    caller updated with that step.
     """
-    step = task.reset(seed=seed)
+    step = task.reset(seed=seed, **(options or {}))
     policy.reset()
     yield DialogueStep(step, None, None, None, None)
     while not step.done:

@@ -63,11 +63,12 @@ def _verdict(key: str, mean: float) -> str:
     return "(no target)"
 
 
-def targets_markdown(results: list[pd.DataFrame]) -> str:
+def targets_markdown(results: list[pd.DataFrame], labels: list[str] | None = None) -> str:
     """A table of every target figure: mean ± sd over the given evaluations (one per seed)."""
     figs = [target_figures(df) for df in results]
     keys = sorted(set().union(*figs))
-    lines = ["| figure | " + " | ".join(f"seed {i}" for i in range(len(figs))) + " | mean ± sd | target |",
+    labels = labels or [f"run {i + 1}" for i in range(len(figs))]
+    lines = ["| figure | " + " | ".join(labels) + " | mean ± sd | target |",
              "|" + " --- |" * (len(figs) + 3)]
     for k in keys:
         vals = np.array([f.get(k, np.nan) for f in figs], dtype=float)
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kl", action="store_true", help="also the mean KL table, mean ± sd over the evaluations")
     args = ap.parse_args(argv)
     frames = [pd.read_csv(Path(p)) for p in args.csv]
-    print(targets_markdown(frames))
+    print(targets_markdown(frames, [Path(p).parent.name for p in args.csv]))
     if args.kl:
         print()
         print(kl_markdown(frames))

@@ -26,7 +26,14 @@ PARAM_RANGES: dict[str, tuple[float, float, bool]] = {
     "rt_median": (0.0, 3600.0, True), "rt_sigma": (0.0, 3.0, False), "rt_min": (0.0, 3600.0, False),
 }
 FETCH_QUERIES = ("colour", "type", "which")  # what the Fetch-Tool robot may ask (study.robot)
-ROBOT_OPTIONS = {"fetch_tool": {"order"}, "table_assembly": set()}
+ROBOT_OPTIONS = {"fetch_tool": {"order", "policy", "query_cost", "belief"},
+                 "table_assembly": {"policy", "query_cost", "belief"}}
+ROBOT_POLICIES = ("scripted", "information_gain")  # study.query_policy
+POLICY_ONLY = {"order": "scripted", "query_cost": "information_gain", "belief": "information_gain"}
+MAX_QUERY_COST = 100.0  # nats
+CONDITION_KEYS = {"id", "policy", "query_cost", "belief", "order"}
+#: Named human poses per task (study.query_policy.HUMAN_POSES gives their reset options).
+TASK_POSES = {"fetch_tool": ("near", "far"), "table_assembly": ("low", "high")}
 MAX_SEED = 2**32 - 1
 MAX_EPISODES = 1000
 MAX_PARTICLES = 1024
@@ -53,6 +60,48 @@ class ParticipantSpec:
 
 
 @dataclass(frozen=True)
+class Condition:
+    """One level of the robot-policy factor: an id and the policy options of every task."""
+
+    id: str
+    options: dict[str, dict[str, Any]]
+
+    @property
+    def label(self) -> str:
+        """`policy` or `policy (belief)` of the first task, for manifests and reports."""
+        opts = next(iter(self.options.values()), {})
+        policy = opts.get("policy", "scripted")
+        return f"{policy} ({opts.get('belief', 'bayes')})" if policy == "information_gain" else policy
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """One episode of a participant in one task: its index in the results (`episode`), the index
+    the participant's answers are seeded with (`prompt_episode`), the task seed, the condition and
+    the human's pose (None: the task's default)."""
+
+    episode: int
+    prompt_episode: int
+    seed: int
+    condition: Condition
+    pose: str | None
+
+
+def williams_orders(k: int) -> list[list[int]]:
+    """Rows of a Williams design over k conditions (balanced for first-order carry-over): k rows
+    for even k, 2k (the square and its mirror) for odd k."""
+    first, lo, hi = [0], 1, k - 1
+    while len(first) < k:
+        first.append(lo)
+        lo += 1
+        if len(first) < k:
+            first.append(hi)
+            hi -= 1
+    rows = [[(c + r) % k for c in first] for r in range(k)]
+    return rows + [row[::-1] for row in rows] if k % 2 else rows
+
+
+@dataclass(frozen=True)
 class Protocol:
     """A validated protocol."""
 
@@ -70,6 +119,41 @@ class Protocol:
     robot: dict[str, dict[str, Any]]
     participants: tuple[ParticipantSpec, ...]
     raw: dict
+    conditions: tuple[Condition, ...] = ()  # the robot-policy factor ([[robot.conditions]]); () = none
+    human_poses: dict[str, tuple[str, ...]] = field(default_factory=dict)  # [human_poses], cycled per episode
+
+    @property
+    def query_design(self) -> bool:
+        """Whether the protocol uses query policies, policy conditions or varied human poses (its
+        results then carry `condition` and `human_pose` columns and the per-episode measures)."""
+        return bool(self.conditions or self.human_poses
+                    or any(o.get("policy", "scripted") != "scripted" for o in self.robot.values()))
+
+    def condition_order(self, index: int) -> list[Condition]:
+        """The conditions in the order the participant at `index` meets them: rows of a Williams
+        design (counterbalance = "latin_square") or as listed; one implicit condition without
+        [[robot.conditions]]."""
+        if not self.conditions:
+            label = Condition("", dict(self.robot)).label
+            return [Condition(label.split(" ")[0], dict(self.robot))]
+        if self.counterbalance == "none":
+            return list(self.conditions)
+        rows = williams_orders(len(self.conditions))
+        return [self.conditions[i] for i in rows[index % len(rows)]]
+
+    def episode_plan(self, index: int, task: str) -> list[EpisodePlan]:
+        """The episodes of participant `index` in `task`: per condition (in its order) the
+        protocol's episodes with the same task seeds (matched hidden states across conditions);
+        the human's pose cycles through [human_poses] per episode, shifted by the participant."""
+        spec = self.participants[index]
+        seeds = self.episode_seeds(spec)
+        poses = self.human_poses.get(task, ())
+        out = []
+        for c, cond in enumerate(self.condition_order(index)):
+            for e, seed in enumerate(seeds):
+                pose = poses[(e + index) % len(poses)] if poses else None
+                out.append(EpisodePlan(c * len(seeds) + e, e, seed, cond, pose))
+        return out
 
     def task_order(self, index: int) -> list[str]:
         """Task order of the participant at `index`: rows of a cyclic Latin square."""
@@ -139,7 +223,7 @@ def load_protocol(path: str | Path) -> Protocol:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise UserError(f"{path}: not valid TOML ({err}); fix the syntax") from None
     c = _Checker(path)
-    c.no_unknown(raw, {"study", "robot", "participants"}, "")
+    c.no_unknown(raw, {"study", "robot", "participants", "human_poses"}, "")
     st = c.get(raw, "study", "", dict)
     c.no_unknown(st, {"id", "description", "seed", "tasks", "methods", "episodes_per_task", "particles",
                       "counterbalance", "model_preset"}, "study")
@@ -177,23 +261,33 @@ def load_protocol(path: str | Path) -> Protocol:
     if preset not in PRESETS:
         raise c.fail("study.model_preset", f"unknown preset {preset!r}", f"use one of {list(PRESETS)}")
     seed = c.int_in(st, "seed", "study", 0, MAX_SEED, required=False, default=0)
-    robot = _robot(c, raw)
+    robot = _robot(c, raw, methods)
+    conditions = _conditions(c, raw, tasks, methods, robot)
+    poses = _human_poses(c, raw, tasks)
     participants = _participants(c, raw, tasks, path.parent)
+    designed = conditions or poses or any(o.get("policy", "scripted") != "scripted" for o in robot.values())
+    replayed = [p.id for p in participants if p.kind == "keylog"]
+    if designed and replayed:
+        raise c.fail("participants", f"key-log participants ({', '.join(replayed[:3])}) cannot take part in a study "
+                     "with query policies, policy conditions or varied human poses (their logs answer the scripted "
+                     "robot at the default poses)", "use scripted participants or remove those options")
     return Protocol(
         path=path, sha256=hashlib.sha256(data).hexdigest(), study=study_id,
         description=c.get(st, "description", "study", str, required=False, default=""),
         seed=seed, tasks=tasks, methods=methods, episodes_per_task=episodes, particles=particles,
         counterbalance=counterbalance, preset=preset, robot={t: robot.get(t, {}) for t in tasks},
-        participants=participants, raw=raw,
+        participants=participants, raw=raw, conditions=conditions, human_poses=poses,
     )
 
 
-def _robot(c: _Checker, raw: dict) -> dict[str, dict[str, Any]]:
+def _robot(c: _Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, Any]]:
     """The robot policy options per task (see study.robot.make_policy), checked."""
     robot = c.get(raw, "robot", "", dict, required=False, default={})
-    c.no_unknown(robot, set(STUDY_TASKS), "robot")
+    c.no_unknown(robot, {*STUDY_TASKS, "conditions"}, "robot")
     out: dict[str, dict[str, Any]] = {}
     for task, opts in robot.items():
+        if task == "conditions":
+            continue
         where = f"robot.{task}"
         if not isinstance(opts, dict):
             raise c.fail(where, f"must be a table of policy options, got {type(opts).__name__} {opts!r}",
@@ -204,12 +298,93 @@ def _robot(c: _Checker, raw: dict) -> dict[str, dict[str, Any]]:
                 fix = f"use one of {sorted(allowed)}" if allowed else f"remove it ({task} has no policy options)"
                 raise c.fail(f"{where}.{key}", "is not a known policy option", fix)
         if "order" in opts:
-            order = opts["order"]
-            ok = isinstance(order, list) and order and all(isinstance(q, str) for q in order)
-            if not ok or len(set(order)) != len(order) or any(q not in FETCH_QUERIES for q in order):
-                raise c.fail(f"{where}.order", f"must be a list of distinct queries from {list(FETCH_QUERIES)}, "
-                             f"got {order!r}", 'use e.g. order = ["colour", "type"]')
+            _check_order(c, opts["order"], f"{where}.order")
+        _policy_options(c, opts, where, methods, single="conditions" not in robot)
         out[task] = dict(opts)
+    return out
+
+
+def _check_order(c: _Checker, order: Any, key: str) -> None:
+    """The scripted Fetch-Tool policy's question order."""
+    ok = isinstance(order, list) and order and all(isinstance(q, str) for q in order)
+    if not ok or len(set(order)) != len(order) or any(q not in FETCH_QUERIES for q in order):
+        raise c.fail(key, f"must be a list of distinct queries from {list(FETCH_QUERIES)}, got {order!r}",
+                     'use e.g. order = ["colour", "type"]')
+
+
+def _policy_options(c: _Checker, opts: dict, where: str, methods: tuple[str, ...], single: bool) -> None:
+    """`policy`, `query_cost` and `belief` of one policy table. `single`: the table is the task's
+    only policy, so an option of the other policy is an error (with [[robot.conditions]] the
+    task table holds defaults for both kinds of condition)."""
+    if "policy" in opts and opts["policy"] not in ROBOT_POLICIES:
+        raise c.fail(f"{where}.policy", f"unknown policy {opts['policy']!r}", f"use one of {list(ROBOT_POLICIES)}")
+    if "query_cost" in opts:
+        v = opts["query_cost"]
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and 0 <= v <= MAX_QUERY_COST
+        if not ok:
+            raise c.fail(f"{where}.query_cost", f"must be a number of nats within [0, {MAX_QUERY_COST:g}], got {v!r}",
+                         "give e.g. query_cost = 0.2")
+    if "belief" in opts:
+        b = opts["belief"]
+        if b != "bayes" and b not in methods:
+            raise c.fail(f"{where}.belief", f"must be \"bayes\" or a method of study.methods {list(methods)}, got {b!r}",
+                         "name a method the study runs (the policy reads its live belief) or \"bayes\"")
+    if single:
+        policy = opts.get("policy", "scripted")
+        for key, owner in POLICY_ONLY.items():
+            if key in opts and owner != policy:
+                raise c.fail(f"{where}.{key}", f"is only used by policy = \"{owner}\", this one is \"{policy}\"",
+                             f"remove it or set policy = \"{owner}\"")
+
+
+def _conditions(c: _Checker, raw: dict, tasks: tuple[str, ...], methods: tuple[str, ...],
+                robot: dict[str, dict[str, Any]]) -> tuple[Condition, ...]:
+    """[[robot.conditions]]: the levels of the within-subject robot-policy factor, each merged with
+    the task tables' defaults (`order` for scripted, `query_cost` for information_gain)."""
+    items = (raw.get("robot") or {}).get("conditions") if isinstance(raw.get("robot"), dict) else None
+    if items is None:
+        return ()
+    if not isinstance(items, list) or len(items) < 2 or not all(isinstance(i, dict) for i in items):
+        raise c.fail("robot.conditions", "must be at least two [[robot.conditions]] tables (a within-subject factor)",
+                     "add one table per policy condition, each with `id` and `policy`")
+    for task, opts in robot.items():
+        for key in ("policy", "belief"):
+            if key in opts:
+                raise c.fail(f"robot.{task}.{key}", "cannot be set per task when [[robot.conditions]] are given",
+                             "set it in each condition instead")
+    out, seen = [], set()
+    for i, item in enumerate(items):
+        where = f"robot.conditions[{i}]"
+        c.no_unknown(item, CONDITION_KEYS, where)
+        cid = _unique_id(c, item, where, seen, "condition")
+        policy = c.get(item, "policy", where, str)
+        _policy_options(c, item, where, methods, single=True)
+        if "order" in item:
+            _check_order(c, item["order"], f"{where}.order")
+        options = {}
+        for task in tasks:
+            merged = {k: v for k, v in robot.get(task, {}).items() if POLICY_ONLY.get(k) == policy}
+            merged.update({k: v for k, v in item.items() if k != "id" and (k != "order" or task == "fetch_tool")})
+            options[task] = merged
+        out.append(Condition(cid, options))
+    return tuple(out)
+
+
+def _human_poses(c: _Checker, raw: dict, tasks: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    """[human_poses]: per task, the human's named poses, cycled over a participant's episodes."""
+    table = c.get(raw, "human_poses", "", dict, required=False, default={})
+    out = {}
+    for task, poses in table.items():
+        where = f"human_poses.{task}"
+        if task not in TASK_POSES:
+            raise c.fail(where, "is not a task with named human poses", f"use one of {sorted(TASK_POSES)}")
+        if task not in tasks:
+            raise c.fail(where, f"is not a task of this study {list(tasks)}", "remove it or add the task to study.tasks")
+        ok = isinstance(poses, list) and poses and all(isinstance(p, str) and p in TASK_POSES[task] for p in poses)
+        if not ok:
+            raise c.fail(where, f"must be a non-empty list of poses from {list(TASK_POSES[task])}, got {poses!r}",
+                         f"use e.g. {task} = {list(TASK_POSES[task])}")
+        out[task] = tuple(poses)
     return out
 
 
@@ -239,12 +414,7 @@ def _participants(c: _Checker, raw: dict, tasks: tuple[str, ...], base: Path) ->
         if not isinstance(p, dict):
             raise c.fail(where, "must be a table", "write it as [[participants]]")
         c.no_unknown(p, set().union(*PARTICIPANT_KEYS.values()), where)
-        pid = c.get(p, "id", where, str)
-        if (problem := id_problem(pid)) is not None:
-            raise c.fail(f"{where}.id", problem.split("; ")[0], problem.split("; ")[1])
-        if pid in seen:
-            raise c.fail(f"{where}.id", f"duplicate participant id {pid!r}", "give every participant its own id")
-        seen.add(pid)
+        pid = _unique_id(c, p, where, seen, "participant")
         kind = c.get(p, "kind", where, str)
         if kind not in PARTICIPANT_KEYS:
             raise c.fail(f"{where}.kind", f"unknown kind {kind!r}", 'use "scripted" or "keylog"')
@@ -290,3 +460,14 @@ def _keylog_paths(c: _Checker, p: dict, where: str, tasks: tuple[str, ...], base
                          "record one with `leapt-study record` or fix the path")
         paths[t] = full
     return paths
+
+
+def _unique_id(c, table: dict, where: str, seen: set[str], what: str) -> str:
+    """The `id` of `table`: a valid id (study.protocol.id_problem) not used before in `seen`."""
+    value = c.get(table, "id", where, str)
+    if (problem := id_problem(value)) is not None:
+        raise c.fail(f"{where}.id", problem.split("; ")[0], problem.split("; ")[1])
+    if value in seen:
+        raise c.fail(f"{where}.id", f"duplicate {what} id {value!r}", f"give every {what} its own id")
+    seen.add(value)
+    return value

@@ -13,6 +13,8 @@ different worlds and belief classes and a participant does several tasks in one 
     /<task>/methods/<method>/<measure>    BarChart
     /<task>/methods/<method>/human_view   Image: a mosaic of sampled human views
     /<task>/metrics/kl/<measure>/<method> Scalars
+    /<task>/robot/query_gain              BarChart: an information-gain robot's expected gain per candidate query
+    /<task>/robot/queries                 TextDocument (static): bar index -> query
 
 Timelines: `step` (sequence, one global counter over the whole session) and `session_time`
 (duration). `log_time` and `log_tick` are off and the recording id derives from study and
@@ -136,7 +138,8 @@ class SessionRecording:
 
     def __init__(self, path: str | Path, properties: Mapping[str, Any], methods: Sequence[str],
                  tasks: Sequence[str], *, max_views: int = MAX_VIEWS,
-                 clock: Callable[[], float] = time.monotonic, stream: str | None = None) -> None:
+                 clock: Callable[[], float] = time.monotonic, stream: str | None = None,
+                 query_gains: bool = False) -> None:
         missing = [k for k in ("study", "participant") if k not in properties]
         if missing:
             raise UserError(f"recording properties lack {missing}; pass study and participant")
@@ -152,7 +155,10 @@ class SessionRecording:
                                       send_properties=False)
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
-        blueprint = default_blueprint(self.methods, self.tasks)
+        # query_gains: the blueprint also shows an information-gain robot's gain per query
+        blueprint = _blueprint(self.methods, self.tasks, query_gains) if query_gains else \
+            default_blueprint(self.methods, self.tasks)
+        self._query_docs: set[str] = set()
         self.stream = stream
         if stream:  # two sinks: the file and the live viewer
             self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(stream), default_blueprint=blueprint)
@@ -227,7 +233,8 @@ class SessionRecording:
 
     def log_step(self, task_name: str, episode: int, step: Any, snapshot: Mapping[str, Any],
                  methods: Mapping[str, Mapping[str, Any]], kl: Mapping[str, Mapping[str, float]],
-                 dialog: Mapping[str, Any] | None, *, session_time: float | None = None) -> int:
+                 dialog: Mapping[str, Any] | None, *, session_time: float | None = None,
+                 decision: Any = None) -> int:
         """Log one task step at the next global `step`; returns that step number.
 
         `step` is a `study.tasks.Step`, `snapshot` its :func:`study.tasks.snapshot.scene_snapshot`.
@@ -235,6 +242,8 @@ class SessionRecording:
         and ``human_views`` ([N,64,64,3] or None). ``kl[measure][m]`` is the method's KL at this
         step (missing entries are not logged). `dialog` (see :func:`dialog_entry`) is logged to
         ``/<task>/dialog`` when given. `session_time` (s) defaults to the recording's clock.
+        `decision` (a :class:`study.query_policy.Decision`, the choice that led to this step) logs
+        each candidate query's gain to ``/<task>/robot/query_gain`` and the choice to the dialogue.
         """
         if self._closed:
             raise RecordingError(f"{self.path}: recording is closed; open a new SessionRecording")
@@ -252,6 +261,8 @@ class SessionRecording:
             rec.log(f"{p}/world/cameras/{cam}/image", image)
         if step.t == 0:
             rec.log(f"{p}/dialog", rr.TextLog(f"episode {episode} begins", level="DEBUG"))
+        if decision is not None:
+            self._log_decision(task_name, episode, step.t, decision)
         if dialog is not None:
             rt = dialog.get("response_time_s")
             rt_text = "" if rt is None else f" ({float(rt):.2f} s)"
@@ -274,6 +285,23 @@ class SessionRecording:
                 rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.Scalars(float(value)))
         self.global_step += 1
         return n
+
+    def _log_decision(self, task_name: str, episode: int, t: int, decision: Any) -> None:
+        """The gain of every candidate query as a bar chart, and the choice as a dialogue line."""
+        p, rec = f"/{task_name}", self.rec
+        names = list(decision.gains)
+        if task_name not in self._query_docs:
+            rows = "\n".join(f"| {i} | {q} |" for i, q in enumerate(names))
+            rec.log(f"{p}/robot/queries", rr.TextDocument(f"| bar | query |\n| --- | --- |\n{rows}",
+                                                          media_type="text/markdown"), static=True)
+            self._query_docs.add(task_name)
+        rec.log(f"{p}/robot/query_gain", rr.BarChart(np.asarray([decision.gains[q] for q in names], np.float64),
+                                                     color=(230, 85, 13)))
+        weighed = ", ".join(f"{q} {decision.gains[q]:.2f}" for q in names)
+        choice = f"asks {decision.query!r}" if decision.query != "none" else "asks nothing"
+        rec.log(f"{p}/dialog", rr.TextLog(
+            f"ep {episode} t {t}: robot's expected gains (nats) {weighed}; cost {decision.cost:.2f}, "
+            f"P(human sees) {decision.visibility:.2f} -> {choice}, action {decision.action}", level="DEBUG"))
 
     def flush(self) -> None:
         """Push everything logged so far into the file (it also flushes by itself every ~200 ms)."""
@@ -299,7 +327,7 @@ class SessionRecording:
 
 
 # ---- blueprint ----------------------------------------------------------------------------------
-def _task_layout(task: str, methods: Sequence[str]) -> rrb.Container:
+def _task_layout(task: str, methods: Sequence[str], query_gains: bool = False) -> rrb.Container:
     p = f"/{task}"
     cams = rrb.Horizontal(
         rrb.Spatial2DView(origin=f"{p}/cameras/robot", name="robot sees"),
@@ -325,7 +353,9 @@ def _task_layout(task: str, methods: Sequence[str]) -> rrb.Container:
         rrb.TextLogView(origin=f"{p}/dialog", name="dialogue",
                         columns=rrb.TextLogColumns(text_log_columns=["loglevel", "body"])),
         rrb.TextDocumentView(origin=f"{p}/truth/classes", name="classes"),
-        column_shares=[2, 2, 2, 1],
+        *([rrb.BarChartView(origin=f"{p}/robot/query_gain", name="query gains (nats)"),
+           rrb.TextDocumentView(origin=f"{p}/robot/queries", name="queries")] if query_gains else []),
+        column_shares=[2, 2, 2, 1, 1.5, 1] if query_gains else [2, 2, 2, 1],
     )
     return rrb.Vertical(cams, beliefs, views, bottom, row_shares=[1.3, 1.6, 0.9, 1.1], name=task)
 
@@ -337,11 +367,11 @@ def default_blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Bluep
     return _blueprint(methods, tasks)
 
 
-def _blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Blueprint:
+def _blueprint(methods: Sequence[str], tasks: Sequence[str], query_gains: bool = False) -> rrb.Blueprint:
     if not tasks:
         raise ValueError("default_blueprint needs at least one task")
     return rrb.Blueprint(
-        rrb.Tabs(*[_task_layout(t, methods) for t in tasks], active_tab=0),
+        rrb.Tabs(*[_task_layout(t, methods, query_gains) for t in tasks], active_tab=0),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE_STEP),

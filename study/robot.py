@@ -148,8 +148,13 @@ class TableAssemblyPolicy(RobotPolicy):
 
 
 def make_policy(task: Any, **params: Any) -> RobotPolicy:
-    """The session policy for ``task`` (a Task or its name), with policy parameters."""
+    """The scripted session policy for ``task`` (a Task or its name), with policy parameters
+    (``policy = "scripted"`` may be given; information-gain policies: study.query_policy)."""
     name = task if isinstance(task, str) else task.name
+    params = dict(params)
+    policy = params.pop("policy", "scripted")
+    if policy != "scripted":
+        raise ValueError(f"policy {policy!r} reads a belief; build it with study.query_policy.session_policy")
     if name == "fetch_tool":
         if isinstance(task, str):
             raise ValueError("the fetch_tool policy needs the task object (for its tools)")

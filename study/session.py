@@ -108,9 +108,9 @@ def dry_replay(protocol: Protocol) -> None:
 
 
 # ---- results files -----------------------------------------------------------------------------
-def rows_to_csv(rows: list[dict], header: bool) -> str:
+def rows_to_csv(rows: list[dict], header: bool, fields: tuple[str, ...] = RESULT_FIELDS) -> str:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=RESULT_FIELDS, lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     if header:
         w.writeheader()
     w.writerows(rows)
@@ -193,20 +193,23 @@ def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict 
     return beliefs, values
 
 
-def run_participant(job: Job, progress: bool = False) -> dict:
-    """Run one participant end to end; returns a summary (rows written, seconds, rerun cost)."""
+def run_participant(job: Job, progress: bool = False, protocol: Protocol | None = None) -> dict:
+    """Run one participant end to end; returns a summary (rows written, seconds, rerun cost).
+
+    `protocol`, when given, is used instead of loading `job.protocol_path` (a Ray worker gets the
+    validated protocol from the driver and has no copy of its file)."""
     import torch
 
     from leapt.live import LiveBelief
     from leapt.train import code_version
     from study.dialogue import dialogue_steps
+    from study.query_policy import TaskDesign, result_fields
     from study.recording import SessionRecording, dialog_entry, verify_recording
-    from study.robot import make_policy
     from study.tasks import make_task
     from study.tasks.snapshot import scene_snapshot
 
     torch.set_num_threads(1)
-    protocol = load_protocol(job.protocol_path)
+    protocol = protocol if protocol is not None else load_protocol(job.protocol_path)
     spec = protocol.participants[job.index]
     out = Path(job.out)
     parts = out / "parts"
@@ -221,26 +224,32 @@ def run_participant(job: Job, progress: bool = False) -> dict:
     props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
              "code_version": code_version(), "kind": spec.kind,
              "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
-    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream)
+    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream,
+                           query_gains=protocol.query_design)
     _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by _run_guarded if this run fails
     t_start, rerun_s, session_time = time.perf_counter(), 0.0, 0.0
     written = []
     for task_name in order:
         task = make_task(task_name)
         models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
-        policy = make_policy(task, **protocol.robot.get(task_name, {}))
         participant = make_participant(protocol, spec, task_name)
         # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
         lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True,
                                resample_streams=task.static_hidden_state)
                  for m in protocol.methods}
-        for episode, seed in enumerate(protocol.episode_seeds(spec)):
+        # the query design (study.query_policy): policy conditions x episodes, the human's pose;
+        # without one: the task's scripted policy over the protocol's episodes, as always
+        design, fields = TaskDesign(protocol, task, lives, clf, job.checkpoints), result_fields(protocol, RESULT_FIELDS)
+        for plan in protocol.episode_plan(job.index, task_name):
+            episode, seed, policy = plan.episode, plan.seed, design.policy(plan)
             study_seed = protocol.seed if job.seed is None else job.seed
             for i, lb in enumerate(lives.values()):
                 lb.reset(seed=int(np.random.SeedSequence([study_seed, spec.seed, episode, i]).generate_state(1)[0]))
             rows: list[dict] = []
-            for d in dialogue_steps(task, policy, participant, episode, seed):
+            for d in dialogue_steps(task, policy, participant, plan.prompt_episode, seed,
+                                    options=design.reset_options(plan)):
                 step = d.step
+                decision = design.track(d)
                 if d.query is not None:
                     session_time += STEP_SECONDS + (d.response_time or 0.0)
                 dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message],
@@ -251,14 +260,16 @@ def run_participant(job: Job, progress: bool = False) -> dict:
                     for measure in MEASURES:
                         rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
                                      "method": m, "episode": episode, "step": step.t, "measure": measure,
-                                     "value": _fmt(values[m][measure])})
+                                     "value": _fmt(values[m][measure]), **design.columns(plan)})
                 kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
                 t0 = time.perf_counter()
                 rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
-                             session_time=session_time)
+                             session_time=session_time, decision=decision)
                 rerun_s += time.perf_counter() - t0
+            rows += design.episode_rows(plan, {"study": protocol.study, "participant": spec.id, "task": task_name},
+                                        step, values, _fmt)
             key = (task_name, episode)
-            as_text = [{f: str(r[f]) for f in RESULT_FIELDS} for r in rows]
+            as_text = [{f: str(r[f]) for f in fields} for r in rows]
             if key in stored:
                 if stored[key] != as_text:
                     raise UserError(f"{part_path}: {spec.id} {task_name} episode {episode} no longer reproduces "
@@ -268,7 +279,7 @@ def run_participant(job: Job, progress: bool = False) -> dict:
                 stored[key] = as_text
                 written.append(key)
                 all_rows = [r for rs in stored.values() for r in rs]
-                atomic_write(part_path, rows_to_csv(all_rows, header=True))
+                atomic_write(part_path, rows_to_csv(all_rows, header=True, fields=fields))
         if isinstance(participant, ReplayParticipant):
             participant.assert_consumed(protocol.episodes_per_task)
         task.close()
@@ -285,12 +296,12 @@ def run_participant(job: Job, progress: bool = False) -> dict:
 _OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
 
 
-def _run_guarded(job: Job) -> dict:
+def _run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
     """`run_participant`, and on any failure or stop: close and remove its unfinished recording
     (a rerun rebuilds it; no partial .rrd is left as if complete), turn a full disk and a key log
     that diverges into one-sentence UserErrors (picklable, for worker processes)."""
     try:
-        return run_participant(job)
+        return run_participant(job, protocol=protocol)
     except BaseException as err:
         for path, rec in list(_OPEN.items()):
             try:
@@ -302,7 +313,8 @@ def _run_guarded(job: Job) -> dict:
         if isinstance(err, KeyLogError):
             raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
         if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:
-            where = err.filename or Path(job.out) / f"{load_protocol(job.protocol_path).participants[job.index].id}.rrd"
+            spec = (protocol or load_protocol(job.protocol_path)).participants[job.index]
+            where = err.filename or Path(job.out) / f"{spec.id}.rrd"
             raise outputs.write_error(where, err) from None
         raise
 
@@ -408,6 +420,7 @@ def _clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
 
 def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
     from leapt.train import code_version
+    from study.query_policy import manifest_entries
 
     return {
         "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,
@@ -418,6 +431,7 @@ def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
         "participants": [{"id": s.id, "kind": "replay" if s.kind == "keylog" else s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
                           "recording": f"{s.id}.rrd"} for i, s in enumerate(protocol.participants)],
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
     }
 
 
@@ -426,6 +440,7 @@ def check_models(protocol: Protocol, models: Path) -> dict:
     returns the weights' checksums per task. A missing or stale model is a one-sentence UserError
     naming `leapt-study train --preset P --task T` (or `make models`)."""
     from study.models_store import load_classifier, load_task_models
+    from study.query_policy import needs_ego_classifier
     from study.tasks import make_task
 
     checksums = {}
@@ -437,6 +452,8 @@ def check_models(protocol: Protocol, models: Path) -> dict:
         finally:
             task.close()
         load_classifier(task_name, "world", models)
+        if needs_ego_classifier(protocol):  # an information-gain policy reads a method's visual PT
+            load_classifier(task_name, "ego", models)
     return checksums
 
 
@@ -468,8 +485,12 @@ def assemble_results(protocol: Protocol, out: Path) -> Path:
 
 def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,
               report: bool = True, seed: int | None = None, checkpoints: str | Path = "models/pilot",
-              stream: str | None = None) -> Path:
+              stream: str | None = None, executor: str = "local", address: str | None = None) -> Path:
     """Run (or resume) every participant of a protocol; returns the recordings folder.
+
+    `executor` is "local" (a process pool of `jobs` workers) or "ray" (one Ray task per
+    participant, on a local loopback cluster of `jobs` CPUs or the cluster at `address`; see
+    study.executors and docs/SCALE.md); both give byte-identical results.
 
     `checkpoints` is the models folder (shipped format, or a raw training folder); `stream` a
     gRPC URL of a Rerun viewer that every participant's recording is also streamed to."""
@@ -479,11 +500,12 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
     check_keylogs(protocol)
     dry_replay(protocol)
     with _clean_stop(protocol, out):
-        return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream)
+        return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream, executor, address)
 
 
 def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bool, seed: int | None,
-               checkpoints: str | Path, stream: str | None) -> Path:
+               checkpoints: str | Path, stream: str | None, executor: str = "local",
+               address: str | None = None) -> Path:
     from multiprocessing import get_context
 
     from tqdm import tqdm
@@ -495,7 +517,11 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
     try:
         with tqdm(total=len(job_list), desc=f"{protocol.study}: participants", unit="participant") as bar:
             # (closed on errors too, so that a message starts on its own line)
-            if jobs <= 1:
+            if executor == "ray":
+                from study.executors import run_on_ray
+
+                summaries = run_on_ray(protocol, out, jobs, seed, str(checkpoints), stream, address, bar)
+            elif jobs <= 1:
                 for job in job_list:
                     summaries.append(_run_guarded(job))
                     bar.update(1)
@@ -515,7 +541,7 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
     wall = time.perf_counter() - t0
     print_summary(protocol, results, summaries, wall)
     ran = [s for s in summaries if not s.get("skipped")]
-    timing = {"wall_s": wall, "jobs": jobs, "participants_run": len(ran),
+    timing = {"wall_s": wall, "jobs": jobs, "executor": executor, "participants_run": len(ran),
               "participant_work_s": sum(s.get("seconds", 0.0) for s in ran),
               "rerun_s": sum(s.get("rerun_seconds", 0.0) for s in ran)}
     atomic_write(out / "timing.json", json.dumps(timing, indent=2) + "\n")

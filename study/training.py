@@ -47,16 +47,58 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
     print(f"{task}: {len(tr)} training / {len(va)} held-out episodes of T={ds.T}, preset {preset_name}")
     for m in methods:
         n_epochs = epochs if epochs is not None else (preset.pt_epochs if m == "perspective" else preset.epochs)
-        t0 = time.perf_counter()
-        try:
-            res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=train_seed(task, m) if seed is None else seed,
-                        resume=resume, epochs=n_epochs, progress=_bar)
-        except (DatasetError, CheckpointError) as err:
-            raise UserError(str(err)) from None
-        val = res["history"][-1]["val"] if res.get("history") else {}
-        shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
-        done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
-        print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
+        init = train_seed(task, m) if seed is None else seed
+        for attempt in range(1 + (MAX_RESEEDS if m.startswith("leapt") else 0)):
+            t0 = time.perf_counter()
+            try:
+                res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=init, resume=resume and attempt == 0,
+                            epochs=n_epochs, progress=_bar)
+            except (DatasetError, CheckpointError) as err:
+                raise UserError(str(err)) from None
+            val = res["history"][-1]["val"] if res.get("history") else {}
+            shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
+            done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
+            print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
+            lost = _classes_without_code(task, m, ds, out) if m.startswith("leapt") else []
+            _record_attempt(out, m, init, lost)
+            if not lost or attempt == MAX_RESEEDS:
+                break
+            # The rule, fixed before any result: a LEAPT codebook that leaves a class without a code
+            # of its own (q(h | y) collapsed) is retrained from the next seed, at most MAX_RESEEDS times.
+            init += RESEED_STEP
+            print(f"{m}: classes without a code ({', '.join(lost)}): retraining from seed {init} (re-seed rule)")
+
+
+MAX_RESEEDS = 2  #: retrains of a LEAPT model whose codebook leaves a class without a code
+RESEED_STEP = 1000  #: the next initialisation seed is seed + RESEED_STEP (the split stays)
+
+
+def _classes_without_code(task: str, method: str, ds, out: Path) -> list[str]:
+    """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty when the
+    classifiers are missing: then nothing is re-seeded, and the check table says why)."""
+    from leapt.train import load_checkpoint
+    from study.classifiers import Classifier, checkpoint_path
+    from study.train_checks import check_world_model
+
+    try:
+        clf = Classifier.load(checkpoint_path(task, "world", out.parent / "classifiers"))
+    except Exception:  # noqa: BLE001 - no instrument, no rule; run_checks reports it
+        return []
+    module, ck = load_checkpoint(out / f"{method}.pt", task, method, specs=ds.specs)
+    return check_world_model(method, module, ds, ck["val_episodes"], clf, {}).classes_without_code
+
+
+def _record_attempt(out: Path, method: str, seed: int, lost: list[str]) -> None:
+    """Append one training attempt to `out/attempts.json` (every attempt is reported)."""
+    import json
+
+    path = out / "attempts.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = json.loads(path.read_text()) if path.exists() else []
+    data.append({"method": method, "seed": seed, "classes_without_code": lost})
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    tmp.replace(path)
 
 
 def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None) -> list:

@@ -138,7 +138,7 @@ def test_killed_writer_is_repaired(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, env=env)
     try:
         ready = Path(str(path) + ".ready")
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # generous: a loaded machine starts MuJoCo and Rerun slowly
         while not ready.exists() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
         assert ready.exists(), "writer never reached the file"

@@ -52,13 +52,6 @@ def run_args(out: Path, ckpt: Path, *extra: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    from session_env import build_env
-
-    return build_env(tmp_path_factory.mktemp("env"))
-
-
-@pytest.fixture(scope="module")
 def finished(ckpt, tmp_path_factory):
     """A finished smoke session, run in this process while every write is audited."""
     global _WRITES

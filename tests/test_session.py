@@ -20,13 +20,6 @@ SMOKE = ROOT / "protocols" / "smoke.toml"
 
 
 @pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    from session_env import build_env
-
-    return build_env(tmp_path_factory.mktemp("env"))
-
-
-@pytest.fixture(scope="module")
 def finished(ckpt, tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "smoke"
     assert main(["run", str(SMOKE), "--out", str(out), "--checkpoints", str(ckpt), "--jobs", "1"]) == 0

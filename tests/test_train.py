@@ -91,3 +91,33 @@ def test_presets():
     assert not model_config("table_assembly").prior_prev_h and not model_config("fetch_tool").prior_prev_h
     with pytest.raises(ValueError, match="preset"):
         train_preset("fetch_tool", "huge")
+
+
+def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attempt(tmp_path, monkeypatch):
+    """A LEAPT model whose codebook leaves a class without a code is retrained from seed + 1000,
+    at most twice; baselines are never re-seeded; every attempt lands in attempts.json."""
+    import json
+
+    from synthetic import make_dataset
+
+    from leapt.dataset_io import save_dataset
+    from study import training
+
+    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
+    ds.manifest["task"] = "fetch_tool"
+    save_dataset(ds, tmp_path / "data")
+    seeds: list[tuple[str, int]] = []
+
+    def fake_train(method, ds, tr, va, cfg, preset, path, seed, resume, epochs, progress):
+        seeds.append((method, seed))
+        return {"step": 1, "history": []}
+
+    verdicts = iter([["white_table"], ["white_table"], ["white_table"]])
+    monkeypatch.setattr("leapt.train.train", fake_train)
+    monkeypatch.setattr(training, "_classes_without_code",
+                        lambda task, m, ds, out: next(verdicts) if m.startswith("leapt") else [])
+    training.train_task_models("fetch_tool", ["leapt_gru", "baseline_s"], "pilot", tmp_path / "data", tmp_path / "ck")
+    assert seeds == [("leapt_gru", 0), ("leapt_gru", 1000), ("leapt_gru", 2000), ("baseline_s", 0)]
+    attempts = json.loads((tmp_path / "ck" / "attempts.json").read_text())
+    assert [a["seed"] for a in attempts if a["method"] == "leapt_gru"] == [0, 1000, 2000]
+    assert attempts[-1] == {"method": "baseline_s", "seed": 0, "classes_without_code": []}

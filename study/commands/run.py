@@ -27,6 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--models", "--checkpoints", dest="models", default=DEFAULT_MODELS, metavar="DIR",
                    help=f"trained models: a shipped-format folder (default {DEFAULT_MODELS}) or a raw "
                    "`leapt-study train` folder such as checkpoints")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where participants run: local (a process pool of --jobs workers, the default) or "
+                   "ray (one Ray task per participant; needs `pip install -e '.[cluster]'`, docs/SCALE.md)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --executor ray: the Ray cluster to run on, e.g. 127.0.0.1:6379 or auto "
+                   "(default: start a local cluster of --jobs CPUs on 127.0.0.1 for this run)")
     live = p.add_mutually_exclusive_group()
     live.add_argument("--viewer", action="store_true",
                       help="spawn a Rerun viewer (on 127.0.0.1) and stream the session to it as it runs")
@@ -46,6 +52,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise UserError(f"--seed must be within 0..{MAX_SEED}, got {args.seed}")
+    if args.address is not None and args.executor != "ray":
+        raise UserError(f"--address {args.address} needs --executor ray; add it or leave out --address")
+    if args.executor == "ray":
+        from study.executors import require_ray
+
+        require_ray()
     stream = None
     if args.connect is not None:
         stream = grpc_url(args.connect)
@@ -56,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
         stream, _proc = spawn_viewer()  # its own process group: the window stays open after the run
         print(f"streaming live to the Rerun viewer at {stream}")
     out = run_study(args.protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
-                    seed=args.seed, checkpoints=args.models, stream=stream)
+                    seed=args.seed, checkpoints=args.models, stream=stream, executor=args.executor,
+                    address=args.address)
     n = len(list(Path(out).glob("*.rrd")))
     print(f"recordings: {out}/ ({n} .rrd files, results.csv, session.json)")
     if not args.no_report:

@@ -141,9 +141,15 @@ class FetchTool(Task):
 
     # ---- state ----------------------------------------------------------------------------
     def reset_state(self, rng: np.random.Generator, instruction: int | None = None,
-                    swap_roles: bool = False, jitter: float = 0.0) -> None:
+                    swap_roles: bool = False, jitter: float = 0.0, human_seat: str | None = None) -> None:
+        """`human_seat` ("near" or "far", a study condition) puts the human in that seat whatever
+        the robot's; "far" is the robot's seat behind the monitor, where the screen is hidden."""
         self.instruction = int(rng.integers(len(TOOLS))) if instruction is None else int(instruction)
         self.seats = {"robot": "near", "human": "far"} if swap_roles else {"robot": "far", "human": "near"}
+        if human_seat is not None:
+            if human_seat not in SEATS:
+                raise ValueError(f"unknown human_seat {human_seat!r}; use one of {list(SEATS)}")
+            self.seats["human"] = human_seat
         self.jitter = float(jitter)
         self.fetched: str | None = None
         self.assembled = False

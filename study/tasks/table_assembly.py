@@ -38,7 +38,7 @@ def d_bin(d: float) -> str:
 
 
 def marker_x(d: float) -> float:
-    """Where the task-complete view draws the hole marker for offset d (the peg marker is at 0).
+    """How far right of the peg marker the task-complete view draws the hole marker for offset d.
 
     A monotone map of the grid offset k = d / GRID that puts neighbouring answer bins 3.5-8 px
     apart in the 64-px view (d itself put them 2.8 px apart and blurred samples split between
@@ -89,8 +89,10 @@ class TableAssembly(Task):
             scene.box_geom("wall2", "0 2.2 1.2", "3 0.02 1.2", "0.86 0.82 0.78 1", group=0),
             # The task-complete view is a schematic seen from above: a backdrop that fills the
             # frame, the peg as a red bar in the middle (upper half) and the hole as a blue bar
-            # (lower half) at marker_x(d), so their horizontal offset shows d's answer bin
-            # legibly. Only the world camera draws these markers.
+            # (lower half) at marker_x(d), so their offset shows d's answer bin legibly. It does
+            # not show where the table is (a view that did, the peg bar at 0.5 x table_x, left
+            # LEAPT-T's codebook without a code per bin in 2 of 2 seeds; docs/RESULTS.md).
+            # Only the world camera draws these markers.
             scene.box_geom("world_backdrop", f"0 0 {MARKER_Z - 0.1}", "0.6 0.6 0.003", "0.55 0.55 0.58 1",
                            group=scene.GROUP_WORLD_MARKER),
             scene.box_geom("peg_marker", f"0 0.2 {MARKER_Z}", "0.03 0.2 0.003", "0.95 0.15 0.1 1",

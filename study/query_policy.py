@@ -1,0 +1,439 @@
+"""Information-gain query policies: the robot asks what its own perspective taking says is worth asking.
+
+At every step, for every candidate query q, the expected information gain about the hidden state
+K (the task's label classes) is the mutual information between K and the answer A:
+
+    IG(q) = H(b) - sum_a P(a) H(b | a) = sum_k sum_a b_k P(a | k, q) log[P(a | k, q) / P(a)]
+
+with the robot's belief b over the classes, the participant model
+
+    P(a | k, q) = v * L_q(a | k) + (1 - v) * [a = blind(q)]
+
+(v: the probability that the human can see the hidden thing; blind(q): "nothing" in Fetch-Tool,
+"cannot_see" in Table-Assembly; L_q: the scripted participants' answer model, an honest answer
+turned wrong with the error rate and coarser with the coarse-answer rate,
+participants/scripted.py) and P(a) = sum_k b_k P(a | k, q). The robot asks
+argmax_q IG(q) - cost when that is positive, and otherwise acts on its belief (docs/MODELS.md,
+"Query policies").
+
+Where b and v come from (the policy's `belief` option):
+
+- a method (e.g. "leapt_transformer"): b is the histogram of the world classifier's labels on the
+  method's `sample_world` particles; v is Cohen's kappa between those labels and the ego
+  classifier's labels on `predict_human_view` at the human's pose (the model's own prediction of
+  what the human sees, not the simulator's), clipped to [0, 1];
+- "bayes": b is the exact posterior `truth.robot_belief` and v the simulator's visibility
+  `truth.visible["human"]` (the reference policy).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from study.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
+
+#: The population means the scripted participants are drawn around
+#: (participants.scripted.ScriptedParams.individual); the robot does not know each person's own.
+POPULATION_ERROR_RATE = 0.03
+POPULATION_COARSE_RATE = 0.1
+DEFAULT_QUERY_COST = 0.1  # nats
+BELIEF_BAYES = "bayes"
+POLICIES = ("scripted", "information_gain")
+#: The queries the information-gain robot chooses from, per task (besides asking nothing).
+CANDIDATE_QUERIES = {"fetch_tool": ("which", "type", "colour"), "table_assembly": ("where",)}
+#: Named human poses per task: reset options of the task (both are covered by data collection:
+#: the far Fetch-Tool seat is the robot's own seat and the human's in role-swapped episodes; the
+#: Table-Assembly heights lie in the collected range 0.38..1.35, 1.25 being the robot's height).
+HUMAN_POSES: dict[str, dict[str, dict[str, Any]]] = {
+    "fetch_tool": {"near": {"human_seat": "near"}, "far": {"human_seat": "far"}},
+    "table_assembly": {"low": {"human": (0.0, 0.45)}, "high": {"human": (0.0, 1.25)}},
+}
+#: The action that commits the robot to one hypothesis, per task (for the episode measures).
+COMMIT_PREFIX = {"fetch_tool": "fetch:", "table_assembly": "push_down"}
+EPISODE_MEASURES = ("queries_asked", "useless_queries", "steps_to_act", "correct_action")
+
+
+# ---- the formula -----------------------------------------------------------------------------
+def entropy(p: np.ndarray) -> float:
+    """Shannon entropy in nats of a distribution (zeros ignored)."""
+    p = np.asarray(p, dtype=np.float64)
+    p = p[p > 0]
+    return float(-(p * np.log(p)).sum())
+
+
+def answer_model(vocab: Any, query: str, honest: list[str], error_rate: float,
+                 coarse_rate: float) -> tuple[list[str], np.ndarray]:
+    """The scripted participants' answer model for a human who sees the hidden thing.
+
+    `honest[k]` is the honest answer to `query` when the hidden state is class k. Returns the
+    answer symbols (the query's options) and L [K, A]: with probability `error_rate` a wrong
+    answer, uniform over the other options except "nothing"; otherwise with probability
+    `coarse_rate` one of the honest answer's coarser answers offered (uniform); else the honest one
+    (the order of draws in ScriptedParticipant.choose).
+    """
+    options = list(vocab.options[query])
+    lik = np.zeros((len(honest), len(options)))
+    for k, h in enumerate(honest):
+        others = [o for o in options if o not in (h, NOTHING)]
+        p_err = error_rate if others else 0.0
+        for o in others:
+            lik[k, options.index(o)] += p_err / len(others)
+        coarser = [s for s in vocab.coarser.get(h, ()) if s in options]
+        p_coarse = (1.0 - p_err) * coarse_rate if coarser else 0.0
+        for s in coarser:
+            lik[k, options.index(s)] += p_coarse / len(coarser)
+        lik[k, options.index(h)] += 1.0 - p_err - p_coarse
+    return options, lik
+
+
+def expected_gain(belief: np.ndarray, lik: np.ndarray, visibility: float, blind: int) -> float:
+    """IG = I(K; A) in nats, with P(a | k) = v L[k, a] + (1 - v) [a = blind]."""
+    b = np.asarray(belief, dtype=np.float64)
+    b = b / b.sum()
+    v = float(np.clip(visibility, 0.0, 1.0))
+    p_ak = v * np.asarray(lik, dtype=np.float64)
+    p_ak[:, blind] += 1.0 - v
+    p_a = b @ p_ak
+    joint = b[:, None] * p_ak
+    ratio = np.divide(p_ak, p_a[None, :], out=np.ones_like(p_ak), where=(p_ak > 0) & (p_a[None, :] > 0))
+    return max(0.0, float((joint * np.log(ratio)).sum()))
+
+
+def kappa_visibility(world_labels: np.ndarray, ego_labels: np.ndarray, k: int) -> float:
+    """How far the predicted human views show the hidden thing: Cohen's kappa between each
+    particle's world label and the ego classifier's label on that particle's predicted view,
+    clipped to [0, 1].
+
+    A view that shows the hidden thing is read by the ego classifier as the particle's own
+    class (agreement 1); a view that does not (the monitor's back, the tabletop from above)
+    gives labels unrelated to the particle's world, agreeing only by chance, sum_k p_w(k) p_e(k).
+    Kappa removes that chance part. When both label sets are one and the same class (chance
+    agreement 1) the raw agreement is returned; the belief is then settled and every gain 0.
+    """
+    w, e = np.asarray(world_labels), np.asarray(ego_labels)
+    if len(w) == 0 or len(w) != len(e):
+        raise ValueError("kappa_visibility needs one ego label per world label")
+    agree = float((w == e).mean())
+    pw = np.bincount(w, minlength=k)[:k] / len(w)
+    pe = np.bincount(e, minlength=k)[:k] / len(e)
+    chance = float(pw @ pe)
+    if chance > 1.0 - 1e-9:
+        return agree
+    return float(np.clip((agree - chance) / (1.0 - chance), 0.0, 1.0))
+
+
+# ---- where the belief comes from -------------------------------------------------------------
+@dataclass(frozen=True)
+class Reading:
+    """What a belief source says at one step: belief over the task's classes, P(human can see)."""
+
+    belief: np.ndarray
+    visibility: float
+
+
+class BeliefSource(Protocol):
+    """Reads the robot's belief and the human's visibility at a step."""
+
+    def read(self, step: Any) -> Reading: ...
+
+
+class BayesSource:
+    """The exact reference: `truth.robot_belief` and the simulator's `truth.visible["human"]`."""
+
+    def read(self, step: Any) -> Reading:
+        return Reading(np.asarray(step.truth.robot_belief, dtype=np.float64), float(step.truth.visible["human"]))
+
+
+class ModelSource:
+    """A method's own samples: world-classifier labels of `sample_world` (the belief) and the
+    kappa between them and the ego classifier's labels of `predict_human_view` at the human's pose."""
+
+    def __init__(self, live: Any, world_clf: Any, ego_clf: Any, k: int) -> None:
+        self.live, self.world_clf, self.ego_clf, self.k = live, world_clf, ego_clf, k
+
+    def read(self, step: Any) -> Reading:
+        if self.live.t != step.t + 1:
+            raise RuntimeError(f"the model belief has seen {self.live.t} steps, the policy acts on step {step.t}; "
+                               "observe every step before the policy acts")
+        world = np.asarray(self.world_clf.predict(np.asarray(self.live.sample_world()["world_image"])))
+        views = self.live.predict_human_view(step.poses["human"])
+        ego = np.asarray(self.ego_clf.predict(np.asarray(next(iter(views.values())))))
+        belief = np.bincount(world, minlength=self.k)[: self.k].astype(np.float64) / len(world)
+        return Reading(belief, kappa_visibility(world, ego, self.k))
+
+
+# ---- the policies ----------------------------------------------------------------------------
+@dataclass
+class Decision:
+    """One step's choice, for the recording: each candidate's gain, the query chosen (or "none")
+    and the action."""
+
+    t: int
+    gains: dict[str, float]
+    cost: float
+    visibility: float
+    query: str
+    action: str
+    belief: np.ndarray = field(repr=False)
+
+
+class InformationGainPolicy(RobotPolicy):
+    """Ask the query with the largest expected gain minus cost, or act when none is worth it.
+
+    The last decision of an episode (step T - 2: an answer would arrive when the robot can no
+    longer act) never asks. Subclasses define the task's actions (:meth:`choose_action`).
+    """
+
+    task_name = ""
+
+    def __init__(self, task: Any, source: BeliefSource, query_cost: float = DEFAULT_QUERY_COST,
+                 error_rate: float = POPULATION_ERROR_RATE, coarse_rate: float = POPULATION_COARSE_RATE) -> None:
+        if not math.isfinite(query_cost) or query_cost < 0:
+            raise ValueError(f"query_cost must be a finite number >= 0, got {query_cost}")
+        self.source, self.cost, self.T = source, float(query_cost), int(task.T)
+        self.classes = list(task.label_classes)
+        self.models: dict[str, tuple[np.ndarray, int]] = {}
+        for q in CANDIDATE_QUERIES[self.task_name]:
+            options, lik = answer_model(task.vocab, q, [self.honest(c, q) for c in self.classes], error_rate,
+                                        coarse_rate)
+            blind = CANNOT_SEE if CANNOT_SEE in options else NOTHING
+            self.models[q] = (lik, options.index(blind))
+        self.decisions: list[Decision] = []
+        self.reset()
+
+    def honest(self, cls: str, query: str) -> str:  # pragma: no cover - interface
+        """The honest answer to `query` when the hidden state is class `cls`."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self.committed = False
+        self.last_decision: Decision | None = None
+
+    def gains(self, reading: Reading) -> dict[str, float]:
+        """IG of every candidate query under `reading`."""
+        return {q: expected_gain(reading.belief, lik, reading.visibility, blind)
+                for q, (lik, blind) in self.models.items()}
+
+    def act(self, step: Any) -> tuple[str, str]:
+        if self.committed:
+            self.last_decision = None
+            return "idle", NONE
+        reading = self.source.read(step)
+        gains = self.gains(reading)
+        best = max(gains, key=lambda q: gains[q] - self.cost)
+        last = step.t >= self.T - 2
+        query = best if not last and gains[best] - self.cost > 0 else NONE
+        action = self.choose_action(np.asarray(reading.belief, np.float64), asking=query != NONE, last=last)
+        self.last_decision = Decision(step.t, gains, self.cost, reading.visibility, query, action, reading.belief)
+        return action, query
+
+    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:  # pragma: no cover
+        """The action given the belief, whether a query is asked this step and whether it is the last."""
+        raise NotImplementedError
+
+
+class FetchToolIGPolicy(InformationGainPolicy):
+    """Fetch-Tool: while asking, idle; otherwise fetch the most probable tool (first on ties)."""
+
+    task_name = "fetch_tool"
+
+    def honest(self, cls: str, query: str) -> str:
+        colour, kind = cls.split("_", 1)
+        return {"which": f"tool:{cls}", "type": f"type:{kind}", "colour": f"colour:{colour}"}[query]
+
+    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
+        if asking:
+            return "idle"
+        self.committed = True
+        return f"fetch:{self.classes[int(np.argmax(belief))]}"
+
+
+class TableAssemblyIGPolicy(InformationGainPolicy):
+    """Table-Assembly: push down when not asking and "aligned" is the most probable bin; move the
+    table toward a side that holds more than half the belief; else idle."""
+
+    task_name = "table_assembly"
+
+    def honest(self, cls: str, query: str) -> str:
+        return cls  # the bins are the answers
+
+    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
+        left = sum(p for c, p in zip(self.classes, belief, strict=True) if c.startswith("left"))
+        right = sum(p for c, p in zip(self.classes, belief, strict=True) if c.startswith("right"))
+        aligned = float(belief[self.classes.index("aligned")])
+        if not asking and aligned > max(left, right):
+            self.committed = True
+            return "push_down"
+        if last:
+            return "idle"  # a move now cannot be followed by a push
+        if right > 0.5:
+            return "table_right"
+        if left > 0.5:
+            return "table_left"
+        return "idle"
+
+
+IG_POLICIES = {"fetch_tool": FetchToolIGPolicy, "table_assembly": TableAssemblyIGPolicy}
+
+
+def make_information_gain_policy(task: Any, source: BeliefSource, **params: Any) -> InformationGainPolicy:
+    """The information-gain policy of `task` with its options (query_cost, error_rate, coarse_rate)."""
+    if task.name not in IG_POLICIES:
+        raise ValueError(f"no information-gain policy for task {task.name!r}; they exist for {sorted(IG_POLICIES)}")
+    unknown = sorted(set(params) - {"query_cost", "error_rate", "coarse_rate"})
+    if unknown:
+        raise ValueError(f"unknown information_gain policy parameter(s): {unknown}")
+    return IG_POLICIES[task.name](task, source, **params)
+
+
+def session_policy(task: Any, options: dict[str, Any], lives: dict[str, Any] | None = None,
+                   world_clf: Any = None, ego_clf: Any = None) -> RobotPolicy:
+    """The robot policy of a session from its protocol options (`policy`, `belief`, `query_cost`,
+    `order`); a method belief reads that method's LiveBelief in `lives` with both classifiers."""
+    from study.robot import make_policy
+
+    opts = dict(options)
+    policy = opts.pop("policy", "scripted")
+    if policy == "scripted":
+        return make_policy(task, **opts)
+    if policy != "information_gain":
+        raise ValueError(f"unknown robot policy {policy!r}; use one of {list(POLICIES)}")
+    belief = opts.pop("belief", BELIEF_BAYES)
+    if belief == BELIEF_BAYES:
+        source: BeliefSource = BayesSource()
+    else:
+        if lives is None or belief not in lives or world_clf is None or ego_clf is None:
+            raise ValueError(f"belief {belief!r} needs that method's live belief and the world and ego classifiers")
+        source = ModelSource(lives[belief], world_clf, ego_clf, len(task.label_classes))
+    return make_information_gain_policy(task, source, **opts)
+
+
+def needs_ego(options: dict[str, Any]) -> bool:
+    """Whether a policy's options read a method's belief (and so need the ego classifier)."""
+    return options.get("policy") == "information_gain" and options.get("belief", BELIEF_BAYES) != BELIEF_BAYES
+
+
+# ---- the episode measures --------------------------------------------------------------------
+def episode_measures(task_name: str, exchanges: list[tuple[str | None, str | None, str]], final_state: dict,
+                     T: int) -> dict[str, float]:
+    """Per-episode measures of the robot's behaviour from (query, action, answer received) per step
+    (reset step first, its query and action None) and the final task state.
+
+    queries_asked: steps with a query; useless_queries: of those, answered "nothing" or
+    "cannot_see"; steps_to_act: the step at which the robot first took its committing action
+    (Fetch-Tool: a fetch; Table-Assembly: push_down), T when it never did; correct_action: 1 when
+    the committed action was right (the fetched tool is the one on the screen; the pushed table
+    is assembled), 0 otherwise, also when it never acted.
+    """
+    asked = [(q, a) for q, _, a in exchanges if q not in (None, NONE)]
+    prefix = COMMIT_PREFIX[task_name]
+    acts = [t for t, (_, action, _) in enumerate(exchanges) if action is not None and action.startswith(prefix)]
+    if task_name == "fetch_tool":
+        correct = acts and final_state.get("fetched") == final_state.get("instruction")
+    else:
+        correct = acts and bool(final_state.get("assembled"))
+    return {"queries_asked": float(len(asked)),
+            "useless_queries": float(sum(a in (NOTHING, CANNOT_SEE) for _, a in asked)),
+            "steps_to_act": float(acts[0] if acts else T),
+            "correct_action": float(bool(correct))}
+
+
+# ---- a session's query design ----------------------------------------------------------------
+DESIGN_FIELDS = ("condition", "human_pose")  # extra results columns of a protocol with a query design
+ROBOT_ROW_METHOD = "robot"  # the `method` of rows that measure the robot's behaviour, not a belief
+
+
+def result_fields(protocol: Any, base: tuple[str, ...]) -> tuple[str, ...]:
+    """The results columns of `protocol`: `base`, plus condition and human_pose with a query design
+    (existing protocols keep their columns, byte for byte)."""
+    return base + DESIGN_FIELDS if protocol.query_design else base
+
+
+class TaskDesign:
+    """The query design of one participant in one task: a policy per condition (built once, over
+    the task's LiveBeliefs), each episode's reset options, the extra columns and the episode rows."""
+
+    def __init__(self, protocol: Any, task: Any, lives: dict[str, Any], world_clf: Any,
+                 checkpoints: str | None = None) -> None:
+        self.protocol, self.task, self.lives, self.world_clf = protocol, task, lives, world_clf
+        self.checkpoints = checkpoints
+        self._policies: dict[str, RobotPolicy] = {}
+        self._ego: Any = None
+        self._current: RobotPolicy | None = None
+        self.exchanges: list[tuple[str | None, str | None, str]] = []
+
+    def policy(self, plan: Any) -> RobotPolicy:
+        """The robot policy of `plan`'s condition (one object per condition, reset per episode)."""
+        cond = plan.condition
+        if cond.id not in self._policies:
+            options = dict(cond.options.get(self.task.name, {}))
+            ego = None
+            if needs_ego(options):
+                if self._ego is None:
+                    from pathlib import Path
+
+                    from study.models_store import load_classifier
+
+                    self._ego = load_classifier(self.task.name, "ego", Path(self.checkpoints or "models/pilot"))
+                ego = self._ego
+            self._policies[cond.id] = session_policy(self.task, options, self.lives, self.world_clf, ego)
+        self.exchanges = []
+        self._current = self._policies[cond.id]
+        return self._current
+
+    def reset_options(self, plan: Any) -> dict[str, Any]:
+        """The task's reset options for `plan`'s human pose ({} for the default pose)."""
+        return dict(HUMAN_POSES[self.task.name][plan.pose]) if plan.pose else {}
+
+    def columns(self, plan: Any) -> dict[str, str]:
+        """The extra columns of `plan`'s rows (none without a query design)."""
+        if not self.protocol.query_design:
+            return {}
+        return {"condition": plan.condition.id, "human_pose": plan.pose or "default"}
+
+    def track(self, d: Any) -> Decision | None:
+        """Note one dialogue step; returns the decision that led to it (None: scripted or reset)."""
+        self.exchanges.append((d.query, d.action, d.step.message))
+        policy = self._current
+        if d.query is None or not isinstance(policy, InformationGainPolicy) or policy.last_decision is None:
+            return None
+        return policy.last_decision if policy.last_decision.t == d.step.t - 1 else None
+
+    def episode_rows(self, plan: Any, base: dict[str, Any], last_step: Any, values: dict[str, dict],
+                     fmt: Any) -> list[dict]:
+        """The per-episode rows (with a query design): the robot's measures (method "robot") and
+        each method's final robot-belief KL, at the episode's last step."""
+        if not self.protocol.query_design:
+            return []
+        extra = {**base, **self.columns(plan), "episode": plan.episode, "step": last_step.t}
+        robot = episode_measures(self.task.name, self.exchanges, last_step.truth.state, self.task.T)
+        rows = [{**extra, "method": ROBOT_ROW_METHOD, "measure": k, "value": fmt(v)} for k, v in robot.items()]
+        rows += [{**extra, "method": m, "measure": "final_robot_belief_kl", "value": fmt(v["robot_belief_kl"])}
+                 for m, v in values.items()]
+        return rows
+
+
+def manifest_entries(protocol: Any) -> dict[str, Any]:
+    """What session.json records of a query design: the conditions with their options, each
+    participant's condition order and per task the human pose of every episode ({} without one)."""
+    if not protocol.query_design:
+        return {}
+    people = []
+    for i, spec in enumerate(protocol.participants):
+        plans = {t: protocol.episode_plan(i, t) for t in protocol.tasks}
+        people.append({"id": spec.id, "condition_order": [c.id for c in protocol.condition_order(i)],
+                       "human_poses": {t: [p.pose or "default" for p in ps] for t, ps in plans.items()}})
+    conditions = protocol.conditions or tuple(protocol.condition_order(0))
+    return {"conditions": [{"id": c.id, "label": c.label, "options": c.options} for c in conditions],
+            "human_poses": {t: list(p) for t, p in protocol.human_poses.items()},
+            "episode_measures": list(EPISODE_MEASURES) + ["final_robot_belief_kl"],
+            "design": people}
+
+
+def needs_ego_classifier(protocol: Any) -> bool:
+    """Whether any condition's policy reads a method's belief (the ego classifier must load)."""
+    return any(needs_ego(opts) for c in protocol.condition_order(0) for opts in c.options.values())
