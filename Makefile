@@ -2,6 +2,7 @@
 PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
+TEST_STAMP := $(VENV)/.installed-test
 MODELS := models/pilot
 TASKS := fetch_tool table_assembly false_belief
 # `make models` retrains from scratch; `make models TRAIN_FLAGS=` resumes interrupted runs instead.
@@ -10,21 +11,26 @@ export MUJOCO_GL ?= egl
 
 .PHONY: demo test lint previews models
 
+# The demo needs the package only; the tests add their tools and Ray (the optional cluster extra).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[test,cluster]'
+	$(VENV)/bin/pip install --quiet -e .
 	touch $(STAMP)
+
+$(TEST_STAMP): $(STAMP)
+	$(VENV)/bin/pip install --quiet -e '.[test,cluster]'
+	touch $(TEST_STAMP)
 
 # The pilot study on the shipped models (nothing is trained); prints where the recordings and the
 # report are and the command that opens them in the viewer.
 demo: $(STAMP)
 	$(VENV)/bin/leapt-study run protocols/pilot.toml --models $(MODELS)
 
-test: $(STAMP)
+test: $(TEST_STAMP)
 	$(VENV)/bin/pytest -rs
 
-lint: $(STAMP)
+lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
 
 previews: $(STAMP)
