@@ -123,22 +123,31 @@ def test_fresh_removes_only_what_the_session_wrote(finished, tmp_path, ckpt):
 def _start(out: Path, ckpt: Path, jobs: int) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "study.cli", *run_args(out, ckpt)]
     cmd[cmd.index("--jobs") + 1] = str(jobs)
+    # a test run started in the background of a script inherits an ignored SIGINT, and Python
+    # then leaves Ctrl-C ignored in the child: give it the default, as at an interactive terminal
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env={**os.environ, "MUJOCO_GL": "egl"})
+                            start_new_session=True, env={**os.environ, "MUJOCO_GL": "egl"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 @pytest.mark.parametrize("sig, jobs", [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGTERM, 2)])
 def test_signal_stops_cleanly_and_rerun_is_byte_identical(finished, ckpt, tmp_path, capsys, sig, jobs):
-    out = tmp_path / "stopped"
-    proc = _start(out, ckpt, jobs)
-    deadline = time.monotonic() + 300
-    while not any((out / "parts" / f"{i}.csv").exists() for i in IDS) and proc.poll() is None \
-            and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the session ended before it could be stopped"
-    # Ctrl-C reaches the whole foreground group; SIGTERM (e.g. `kill`) only the main process
-    os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
+    for attempt in range(3):
+        # On a loaded machine the session can finish every participant between the poll and the
+        # signal (it then exits 0 with nothing to stop): that is not a stop, so try again.
+        out = tmp_path / f"stopped{attempt}"
+        proc = _start(out, ckpt, jobs)
+        deadline = time.monotonic() + 300
+        while not any((out / "parts" / f"{i}.csv").exists() for i in IDS) and proc.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the session ended before it could be stopped"
+        # Ctrl-C reaches the whole foreground group; SIGTERM (e.g. `kill`) only the main process
+        os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        finished_all = all((out / "parts" / f"{i}.done").exists() for i in IDS)
+        if not (proc.returncode == 0 and finished_all):
+            break
     assert proc.returncode == 128 + sig, err
     msgs = [ln for ln in err.splitlines() if "leapt-study run:" in ln]
     assert "Traceback" not in err and len(msgs) == 1, err
