@@ -230,7 +230,9 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
         if address is None:
             # "local": always a new cluster, never one that `ray start` left on this machine
             ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=cpus, **common)
-        else:
+        elif is_loopback(address):  # a cluster on this machine: the driver binds loopback too
+            ray.init(address=address, _node_ip_address="127.0.0.1", **common)
+        else:  # an existing cluster elsewhere (docs/SCALE.md): its own addresses decide
             ray.init(address=address, **common)
     except (ConnectionError, RuntimeError, ValueError) as err:
         where = "a local Ray cluster" if address is None else f"the Ray cluster at --address {address}"

@@ -29,6 +29,7 @@ Where b and v come from (the policy's `belief` option):
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -181,7 +182,7 @@ class Decision:
     belief: np.ndarray = field(repr=False)
 
 
-class InformationGainPolicy(RobotPolicy):
+class InformationGainPolicy(RobotPolicy, ABC):
     """Ask the query with the largest expected gain minus cost, or act when none is worth it.
 
     The last decision of an episode (step T - 2: an answer would arrive when the robot can no
@@ -205,9 +206,9 @@ class InformationGainPolicy(RobotPolicy):
         self.decisions: list[Decision] = []
         self.reset()
 
-    def honest(self, cls: str, query: str) -> str:  # pragma: no cover - interface
+    @abstractmethod
+    def honest(self, cls: str, query: str) -> str:
         """The honest answer to `query` when the hidden state is class `cls`."""
-        raise NotImplementedError
 
     def reset(self) -> None:
         self.committed = False
@@ -231,9 +232,9 @@ class InformationGainPolicy(RobotPolicy):
         self.last_decision = Decision(step.t, gains, self.cost, reading.visibility, query, action, reading.belief)
         return action, query
 
-    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:  # pragma: no cover
+    @abstractmethod
+    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
         """The action given the belief, whether a query is asked this step and whether it is the last."""
-        raise NotImplementedError
 
 
 class FetchToolIGPolicy(InformationGainPolicy):

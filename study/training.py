@@ -17,11 +17,12 @@ def _bar(total: int, desc: str):
 
 def train_task_models(task: str, methods: list[str], preset_name: str, data: Path, out: Path, *,
                       seed: int | None = None, epochs: int | None = None, resume: bool = True,
-                      collect_if_missing: bool = True) -> None:
+                      collect_if_missing: bool = True):
     """Train `methods` (world models and/or "perspective") of `task` on the dataset at `data`,
     checkpoints to `out/<method>.pt`. A missing dataset is collected first when allowed.
 
-    `seed=None` uses the preset's initialisation seed per method and split seed 0.
+    `seed=None` uses the preset's initialisation seed per method and split seed 0. Returns the
+    loaded dataset (the check table reads the same one).
     """
     from leapt.data import split_episodes
     from leapt.dataset_io import DatasetError, load_dataset
@@ -67,6 +68,7 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
             # of its own (q(h | y) collapsed) is retrained from the next seed, at most MAX_RESEEDS times.
             init += RESEED_STEP
             print(f"{m}: classes without a code ({', '.join(lost)}): retraining from seed {init} (re-seed rule)")
+    return ds
 
 
 MAX_RESEEDS = 2  #: retrains of a LEAPT model whose codebook leaves a class without a code
@@ -101,7 +103,8 @@ def _record_attempt(out: Path, method: str, seed: int, lost: list[str]) -> None:
     tmp.replace(path)
 
 
-def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None) -> list:
+def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None,
+               ds=None) -> list:
     """The check table of `task`'s trained models (study.train_checks), printed, written to
     `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
     import sys
@@ -118,7 +121,7 @@ def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers
         print(f"WARNING: no check table for {task}: the evaluation classifiers in {root} are unusable ({err}); "
               f"train them with `leapt-study classifiers train --task {task}`", file=sys.stderr)
         return []
-    ds = load_dataset(data)
+    ds = ds if ds is not None else load_dataset(data)
     checks = []
     for m in methods:
         try:

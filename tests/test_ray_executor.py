@@ -108,12 +108,20 @@ def ray_env():
             os.environ[k] = v
 
 
+def _no_ray() -> None:
+    """Without Ray: skip on a developer's machine, fail in CI (which installs the cluster extra)."""
+    reason = "Ray is not installed (pip install -e '.[cluster]')"
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}, yet CI installs it: the Ray tests would be skipped silently")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory, ray_env):
     """`ray start --head` on 127.0.0.1 with 2 CPUs and token auth; yields (address, env, pid).
     The token is ray_env's, set before Ray is first imported in this process."""
     if not ray_installed():
-        pytest.skip("Ray is not installed (pip install -e '.[cluster]')")
+        _no_ray()
     port = _free_port()
     env = {**os.environ, **ray_env, "MUJOCO_GL": "egl"}
     log = tmp_path_factory.mktemp("ray") / "ray_start.log"
@@ -170,7 +178,7 @@ def test_ray_executor_on_a_cluster_gives_the_local_results(cluster, ckpt, local,
 
 def test_own_local_cluster_and_a_lost_worker_is_retried(ckpt, local, tmp_path, monkeypatch):
     if not ray_installed():
-        pytest.skip("Ray is not installed (pip install -e '.[cluster]')")
+        _no_ray()
     import ray
 
     marker = tmp_path / "S02.crashed"

@@ -50,10 +50,10 @@ def run(args: argparse.Namespace) -> int:
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]
     check_out(out, methods)
     # An explicit --data must exist; the default folder is collected when missing.
-    train_task_models(args.task, methods, args.preset, data, out, seed=args.seed, epochs=args.epochs,
-                      resume=not args.no_resume, collect_if_missing=args.data is None)
+    ds = train_task_models(args.task, methods, args.preset, data, out, seed=args.seed, epochs=args.epochs,
+                           resume=not args.no_resume, collect_if_missing=args.data is None)
     # ends with the check table (codebook purity, posterior reconstructions, held-out loss)
-    run_checks(args.task, methods, data, out)
+    run_checks(args.task, methods, data, out, ds=ds)
     return 0
 
 
