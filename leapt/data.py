@@ -13,7 +13,13 @@ from leapt.dataset_io import Dataset, DatasetError
 from leapt.models.base import INPUT_ROLES
 from leapt.spec import ModalitySpec
 
-TRAIN_ROLES = (*INPUT_ROLES, "complete")  # what any model or d_chi reads in training
+TRAIN_ROLES = (*INPUT_ROLES, "complete", "scene")  # what any model or d_chi reads in training
+
+
+def roles_read(method: str) -> tuple[str, ...]:
+    """The training roles one model reads: a world model never reads the scene state (so adding
+    a scene modality to a task leaves its world models current); d_chi does."""
+    return TRAIN_ROLES if method == "perspective" else tuple(r for r in TRAIN_ROLES if r != "scene")
 
 
 def split_episodes(episodes: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:

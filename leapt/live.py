@@ -52,6 +52,9 @@ class LiveBelief:
         self.pose_names = [s.name for s in by_role(model.specs, "pose")]
         self.other_pose_names = [s.name for s in by_role(model.specs, "other_pose")]
         self.view_names = [s.name for s in model.ego_targets if s.kind == "image"]
+        # d_chi's scene inputs (state the robot knows that y does not show), from the last step
+        self.scene_names = [s.name for s in perspective.scene_specs] if perspective is not None else []
+        self._scene: dict[str, Tensor] = {}
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -85,6 +88,10 @@ class LiveBelief:
         missing = [k for k in self.input_names if k not in step]
         if missing:
             raise KeyError(f"observe() is missing inputs {missing}")
+        missing = [k for k in self.scene_names if k not in step]
+        if missing:
+            raise KeyError(f"observe() is missing d_chi's scene inputs {missing}")
+        self._scene = {k: torch.as_tensor(np.asarray(step[k])) for k in self.scene_names}
 
         def go():
             self._worlds, self._views = None, None
@@ -120,7 +127,7 @@ class LiveBelief:
         n = self.m
         pose = torch.cat([_as_batch(step[k], n).float().reshape(n, -1) for k in self.other_pose_names], -1)
         self._worlds = self.model.decode_world(self.robot["particles"])
-        views = self.perspective.render(self._worlds, pose)
+        views = self.perspective.render(self._with_scene(self._worlds, n), pose)
         self._views = (pose[0], views)
         human = {k: v.expand(n, *v.shape[1:]) for k, v in inputs.items()}
         for k, v in overrides.items():
@@ -135,6 +142,10 @@ class LiveBelief:
             human[k] = pose[:, offset : offset + d].reshape(human[k].shape)
             offset += d
         self.human = self.model.observe(self.human, human)
+
+    def _with_scene(self, worlds: dict[str, Tensor], n: int) -> dict[str, Tensor]:
+        """d_chi's input: ``n`` decoded worlds and this step's scene state (the same for all)."""
+        return {**worlds, **{k: _as_batch(v, n) for k, v in self._scene.items()}}
 
     def _need_step(self) -> None:
         if self.t == 0:
@@ -159,7 +170,7 @@ class LiveBelief:
         if self._views is not None and torch.equal(self._views[0], poses[0]):
             return self._take(self._views[1], k)  # rendered in observe() already
         ys = self._take(self.sample_world(k), j)
-        return self._take(self._run(lambda: self.perspective.render(ys, poses)), k)
+        return self._take(self._run(lambda: self.perspective.render(self._with_scene(ys, j), poses)), k)
 
     def predict_human_belief(self, n: int | None = None) -> dict[str, Tensor]:
         """Task-complete samples from the simulated human's belief (belief PT), ``[n, ...]``."""

@@ -11,6 +11,7 @@ import math
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from leapt.spec import ModalitySpec
 
@@ -28,13 +29,25 @@ def mlp(in_dim: int, out_dim: int, hidden: int, layers: int = 2) -> nn.Sequentia
 
 def image_to_input(img: Tensor) -> Tensor:
     """uint8 ``[N, H, W, C]`` (or float in [0, 255]) to float ``[N, C, H, W]`` in [-0.5, 0.5]."""
-    x = img.float().div(255.0).sub(0.5)
+    # in place on the one float copy (same operations, same bits; a live step converts ~100 images)
+    x = img.to(torch.float32, copy=True).div_(255.0).sub_(0.5)
     return x.permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)
 
 
 def output_to_image(x: Tensor) -> Tensor:
     """Decoder output ``[N, C, H, W]`` (centred) to uint8 ``[N, H, W, C]``."""
-    return ((x.float() + 0.5).clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+    y = x.to(torch.float32, copy=True).add_(0.5).clamp_(0, 1).mul_(255).round_()  # in place on one copy
+    return y.to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+
+
+def run_stack(stack: nn.Sequential, x: Tensor) -> Tensor:
+    """``stack(x)``; without autograd (inference) its SiLUs run in place (same values: the bf16
+    SiLU allocations were ~10 % of a live step)."""
+    if torch.is_grad_enabled():
+        return stack(x)
+    for m in stack:
+        x = F.silu(x, inplace=True) if isinstance(m, nn.SiLU) else m(x)
+    return x
 
 
 class ConvEncoder(nn.Module):
@@ -56,7 +69,7 @@ class ConvEncoder(nn.Module):
     def forward(self, img: Tensor) -> Tensor:
         """uint8 ``[..., H, W, C]`` -> ``[..., out_dim]``."""
         lead = img.shape[:-3]
-        x = self.convs(image_to_input(img.reshape(-1, *img.shape[-3:])))
+        x = run_stack(self.convs, image_to_input(img.reshape(-1, *img.shape[-3:])))
         return self.out(x.flatten(1)).reshape(*lead, -1)
 
 
@@ -83,7 +96,7 @@ class ConvDecoder(nn.Module):
         """``[..., in_dim]`` -> centred image ``[..., C, H, W]`` (float)."""
         lead = z.shape[:-1]
         x = self.inp(z.reshape(-1, z.shape[-1])).reshape(-1, self.c0, 4, 4)
-        x = self.convs(x.contiguous(memory_format=torch.channels_last))
+        x = run_stack(self.convs, x.contiguous(memory_format=torch.channels_last))
         return x.reshape(*lead, *x.shape[1:])
 
 

@@ -43,9 +43,11 @@ _PAPER = {
 # Pilot: data that covers the test (balanced, the session policy mixed in; study.collect sizes),
 # as many steps as fit 15 minutes for all five models of a task on this 2-core CPU (SPEC §8):
 # Fetch-Tool 1,700 steps, Table-Assembly 884 (T = 10 costs twice per step), False-Belief 1,350.
+# Table-Assembly's d_chi gets 50 epochs (3,400 steps, ~7 min): at 10 it drew no socket and every
+# low view it rendered read as "aligned" (0.74 of held-out renders right, 0.94 at 50).
 _PILOT = {
     "fetch_tool": replace(_PAPER["fetch_tool"], name="pilot", episodes=1200, epochs=25, pt_epochs=20, lr=6e-4, ckpt_every=2),
-    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", episodes=1200, epochs=13, pt_epochs=10, lr=6e-4, ckpt_every=1),
+    "table_assembly": replace(_PAPER["table_assembly"], name="pilot", episodes=1200, epochs=13, pt_epochs=50, lr=6e-4, ckpt_every=1),
     "false_belief": replace(_PAPER["false_belief"], name="pilot", episodes=400, epochs=60, pt_epochs=60, lr=6e-4, ckpt_every=5),
 }
 

@@ -15,6 +15,8 @@ Kind = Literal["image", "vector", "index"]
 #:  complete     task-complete (world) observation, training only
 #:  pose         the robot's own pose (input to d_chi in training)
 #:  other_pose   the human's pose (input to d_chi at test)
+#:  scene        scene state the robot knows but the task-complete view does not show (Table-Assembly:
+#:               where it holds the table); d_chi's input beside the pose, in training and at test
 #:  other_ego    the human's ego image (evaluation only, never a model input)
 #:  message      the answer the robot received (one-hot)
 #:  query        the robot's own query (one-hot)
@@ -22,7 +24,7 @@ Kind = Literal["image", "vector", "index"]
 #:  label        integer class label for evaluation classifiers
 #:  truth        exact Bayes-rational belief (a distribution over label classes)
 Role = Literal[
-    "ego", "complete", "pose", "other_pose", "other_ego", "message", "query", "action", "label", "truth"
+    "ego", "complete", "pose", "other_pose", "scene", "other_ego", "message", "query", "action", "label", "truth"
 ]
 ROLES: tuple[str, ...] = Role.__args__  # type: ignore[attr-defined]
 

@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 import leapt
-from leapt.data import TRAIN_ROLES, EpisodeBatches, check_specs, to_batch
+from leapt.data import EpisodeBatches, check_specs, roles_read, to_batch
 from leapt.dataset_io import Dataset
 from leapt.models import METHODS, ModelConfig, build_model
 from leapt.perspective import PerspectiveModel
@@ -166,8 +166,9 @@ def load_checkpoint(
     With ``specs`` (the task's modalities now), a checkpoint trained on other modalities fails."""
     ck = read_checkpoint(path, task, method)
     if specs is not None:
-        want = {s.name: s.to_dict() for s in specs if s.role in TRAIN_ROLES}
-        have = {d["name"]: d for d in ck.get("specs", []) if d.get("role") in TRAIN_ROLES}
+        roles = roles_read(str(ck.get("method")))
+        want = {s.name: s.to_dict() for s in specs if s.role in roles}
+        have = {d["name"]: d for d in ck.get("specs", []) if d.get("role") in roles}
         if want != have:
             diff = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
             raise CheckpointError(f"{Path(path)}: trained on other modalities than the task declares now (differ: {diff}); retrain it")

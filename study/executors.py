@@ -196,10 +196,11 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
             (out / "parts" / f"{spec.id}.csv").write_bytes(job.stored_part)
         summary = session._run_guarded(session.Job(str(protocol.path), str(out), job.index, str(models),
                                                    job.seed, job.stream), protocol=protocol)
-        recording = (out / f"{spec.id}.rrd").read_bytes()
+        rrd = out / f"{spec.id}.rrd"
+        recording = rrd.read_bytes() if protocol.record != "none" else None
         return {"summary": summary, "part": (out / "parts" / f"{spec.id}.csv").read_bytes(),
                 "done": (out / "parts" / f"{spec.id}.done").read_bytes(), "recording": recording,
-                "recording_sha256": hashlib.sha256(recording).hexdigest()}
+                "recording_sha256": None if recording is None else hashlib.sha256(recording).hexdigest()}
 
 
 # ---- the driver side ---------------------------------------------------------------------------
@@ -273,11 +274,13 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
     rrd, part, done = out / f"{participant}.rrd", out / "parts" / f"{participant}.csv", out / "parts" / f"{participant}.done"
     if not all(outputs.is_within(p, out) for p in (rrd, part, done)):
         raise UserError(f"participant id {participant!r} would write outside {out}; fix the id")
-    if hashlib.sha256(result["recording"]).hexdigest() != result["recording_sha256"]:
+    recording = result["recording"]  # None: the protocol records nothing (record = "none")
+    if recording is not None and hashlib.sha256(recording).hexdigest() != result["recording_sha256"]:
         raise UserError(f"{rrd}: the recording of {participant} arrived damaged from its Ray worker; "
                         "run the same command again to resume")
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    outputs.atomic_write(rrd, result["recording"])
+    if recording is not None:
+        outputs.atomic_write(rrd, recording)
     outputs.atomic_write(part, result["part"])
     outputs.atomic_write(done, result["done"])
 

@@ -37,6 +37,9 @@ TASK_POSES = {"fetch_tool": ("near", "far"), "table_assembly": ("low", "high")}
 MAX_SEED = 2**32 - 1
 MAX_EPISODES = 1000
 MAX_PARTICLES = 1024
+#: What a session records per participant: everything; the dialogue, beliefs and KL without the
+#: image streams; or no .rrd at all (results.csv only), for large simulated studies (docs/SCALE.md).
+RECORD_MODES = ("full", "beliefs", "none")
 ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 ID_RULE = "1-64 characters: letters, digits, '_', '.' or '-', starting with a letter or digit"
 
@@ -121,6 +124,7 @@ class Protocol:
     raw: dict
     conditions: tuple[Condition, ...] = ()  # the robot-policy factor ([[robot.conditions]]); () = none
     human_poses: dict[str, tuple[str, ...]] = field(default_factory=dict)  # [human_poses], cycled per episode
+    record: str = "full"  # RECORD_MODES
 
     @property
     def query_design(self) -> bool:
@@ -223,10 +227,10 @@ def load_protocol(path: str | Path) -> Protocol:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise UserError(f"{path}: not valid TOML ({err}); fix the syntax") from None
     c = _Checker(path)
-    c.no_unknown(raw, {"study", "robot", "participants", "human_poses"}, "")
+    c.no_unknown(raw, {"study", "robot", "participants", "participant_groups", "human_poses"}, "")
     st = c.get(raw, "study", "", dict)
     c.no_unknown(st, {"id", "description", "seed", "tasks", "methods", "episodes_per_task", "particles",
-                      "counterbalance", "model_preset"}, "study")
+                      "counterbalance", "model_preset", "record"}, "study")
     study_id = c.get(st, "id", "study", str)
     if (problem := id_problem(study_id)) is not None:
         raise c.fail("study.id", problem.split("; ")[0], problem.split("; ")[1])
@@ -261,10 +265,14 @@ def load_protocol(path: str | Path) -> Protocol:
     if preset not in PRESETS:
         raise c.fail("study.model_preset", f"unknown preset {preset!r}", f"use one of {list(PRESETS)}")
     seed = c.int_in(st, "seed", "study", 0, MAX_SEED, required=False, default=0)
+    record = c.get(st, "record", "study", str, required=False, default="full")
+    if record not in RECORD_MODES:
+        raise c.fail("study.record", f"unknown mode {record!r}", f"use one of {list(RECORD_MODES)}")
     robot = _robot(c, raw, methods)
     conditions = _conditions(c, raw, tasks, methods, robot)
     poses = _human_poses(c, raw, tasks)
-    participants = _participants(c, raw, tasks, path.parent)
+    participants = _participants(c, raw, tasks, path.parent, groups="participant_groups" in raw)
+    participants += _participant_groups(c, raw, seed, {p.id for p in participants})
     designed = conditions or poses or any(o.get("policy", "scripted") != "scripted" for o in robot.values())
     replayed = [p.id for p in participants if p.kind == "keylog"]
     if designed and replayed:
@@ -276,7 +284,7 @@ def load_protocol(path: str | Path) -> Protocol:
         description=c.get(st, "description", "study", str, required=False, default=""),
         seed=seed, tasks=tasks, methods=methods, episodes_per_task=episodes, particles=particles,
         counterbalance=counterbalance, preset=preset, robot={t: robot.get(t, {}) for t in tasks},
-        participants=participants, raw=raw, conditions=conditions, human_poses=poses,
+        participants=participants, raw=raw, conditions=conditions, human_poses=poses, record=record,
     )
 
 
@@ -404,10 +412,11 @@ def _number(c: _Checker, key: str, v: Any) -> float:
 PARTICIPANT_KEYS = {"scripted": {"id", "kind", "seed", "params"}, "keylog": {"id", "kind", "seed", "keylogs"}}
 
 
-def _participants(c: _Checker, raw: dict, tasks: tuple[str, ...], base: Path) -> tuple[ParticipantSpec, ...]:
-    items = c.get(raw, "participants", "", list)
-    if not items:
-        raise c.fail("participants", "is empty", "add at least one [[participants]] table")
+def _participants(c: _Checker, raw: dict, tasks: tuple[str, ...], base: Path,
+                  groups: bool = False) -> tuple[ParticipantSpec, ...]:
+    items = c.get(raw, "participants", "", list, required=not groups, default=[])
+    if not items and not groups:
+        raise c.fail("participants", "is empty", "add at least one [[participants]] or [[participant_groups]] table")
     out, seen = [], set()
     for i, p in enumerate(items):
         where = f"participants[{i}]"
@@ -431,6 +440,97 @@ def _participants(c: _Checker, raw: dict, tasks: tuple[str, ...], base: Path) ->
         else:
             out.append(ParticipantSpec(pid, kind, seed, keylogs=_keylog_paths(c, p, where, tasks, base)))
     return tuple(out)
+
+
+GROUP_KEYS = {"count", "kind", "id_prefix", "seed_base", "params", "distributions"}
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+MAX_PARTICIPANTS = 100_000
+
+
+def _participant_groups(c: _Checker, raw: dict, study_seed: int, taken: set[str]) -> tuple[ParticipantSpec, ...]:
+    """Scripted participants generated by ``[[participant_groups]]``: ``count`` of them, ids
+    ``<id_prefix><number>`` (zero-padded), seeds ``seed_base + number``, fixed ``params`` and
+    parameters drawn per participant from ``distributions`` (``uniform = [low, high]``,
+    ``normal = [mean, sd]`` clipped to the parameter's range, ``choice = [values]``), seeded by
+    the study seed and the group's index so the same protocol always gives the same people."""
+    import numpy as np
+
+    groups = c.get(raw, "participant_groups", "", list, required=False, default=[])
+    out: list[ParticipantSpec] = []
+    for g, group in enumerate(groups):
+        where = f"participant_groups[{g}]"
+        if not isinstance(group, dict):
+            raise c.fail(where, "must be a table", "write it as [[participant_groups]]")
+        c.no_unknown(group, GROUP_KEYS, where)
+        count = c.int_in(group, "count", where, 1, MAX_PARTICIPANTS)
+        kind = c.get(group, "kind", where, str, required=False, default="scripted")
+        if kind != "scripted":
+            raise c.fail(f"{where}.kind", f"a group generates scripted participants, not {kind!r}",
+                         'use kind = "scripted" (list key-log participants one by one in [[participants]])')
+        prefix = c.get(group, "id_prefix", where, str)
+        width = max(4, len(str(count)))
+        if id_problem(f"{prefix}{'0' * width}") is not None:
+            raise c.fail(f"{where}.id_prefix", f"{prefix!r} does not start a usable id",
+                         f"ids are <id_prefix><number>: {ID_RULE}")
+        base = c.int_in(group, "seed_base", where, 0, MAX_SEED - count)
+        params = c.get(group, "params", where, dict, required=False, default={})
+        c.no_unknown(params, SCRIPTED_KEYS - {"seed"}, f"{where}.params")
+        fixed = {k: _number(c, f"{where}.params.{k}", v) for k, v in params.items()}
+        dists = c.get(group, "distributions", where, dict, required=False, default={})
+        c.no_unknown(dists, SCRIPTED_KEYS - {"seed"}, f"{where}.distributions")
+        both = sorted(set(fixed) & set(dists))
+        if both:
+            raise c.fail(f"{where}.distributions.{both[0]}", "is also fixed in params",
+                         "give each parameter either a fixed value or a distribution")
+        draws = {k: _distribution(c, f"{where}.distributions.{k}", v) for k, v in sorted(dists.items())}
+        rng = np.random.default_rng([study_seed, g])
+        for i in range(1, count + 1):
+            pid = f"{prefix}{i:0{width}d}"
+            if pid in taken:
+                raise c.fail(f"{where}.id_prefix", f"generates the id {pid!r}, which another participant has",
+                             "give the group another id_prefix")
+            taken.add(pid)
+            values = dict(fixed)
+            for k, (name, args) in draws.items():
+                values[k] = _draw(rng, k, name, args)
+            out.append(ParticipantSpec(pid, "scripted", base + i, params=values))
+    return tuple(out)
+
+
+def _distribution(c: _Checker, key: str, spec: Any) -> tuple[str, list[float]]:
+    """One ``{uniform = [low, high]}``, ``{normal = [mean, sd]}`` or ``{choice = [v, ...]}``,
+    every value a valid setting of the parameter (a normal's mean; its draws are clipped)."""
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
+        raise c.fail(key, f"must be one of {{uniform = [low, high]}}, {{normal = [mean, sd]}}, {{choice = [...]}}, "
+                     f"got {spec!r}", "fix the distribution")
+    name, args = next(iter(spec.items()))
+    if not isinstance(args, list) or not args or (name != "choice" and len(args) != 2):
+        raise c.fail(f"{key}.{name}", f"needs {'a non-empty list' if name == 'choice' else 'two numbers'}, got {args!r}",
+                     "fix the list")
+    if name == "normal":
+        _number(c, key, args[0])
+        sd = args[1]
+        if not isinstance(sd, int | float) or isinstance(sd, bool) or not math.isfinite(sd) or sd < 0:
+            raise c.fail(f"{key}.normal", f"the sd must be a finite number >= 0, got {sd!r}", "fix it")
+        return name, [float(args[0]), float(sd)]
+    values = [_number(c, key, v) for v in args]
+    if name == "uniform" and values[0] > values[1]:
+        raise c.fail(f"{key}.uniform", f"low {values[0]:g} is above high {values[1]:g}", "swap them")
+    return name, values
+
+
+def _draw(rng: Any, param: str, name: str, args: list[float]) -> float:
+    """One draw, rounded to 6 decimals (the value is written to manifests)."""
+    if name == "uniform":
+        x = rng.uniform(args[0], args[1])
+    elif name == "choice":
+        x = args[int(rng.integers(len(args)))]
+    else:
+        low, high, low_open = PARAM_RANGES[param]
+        x = min(max(rng.normal(args[0], args[1]), low), high)
+        if low_open and x <= low:
+            x = args[0]  # a clipped draw onto an open bound takes the mean
+    return round(float(x), 6)
 
 
 def _keylog_paths(c: _Checker, p: dict, where: str, tasks: tuple[str, ...], base: Path) -> dict[str, Path]:

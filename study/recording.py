@@ -139,14 +139,16 @@ class SessionRecording:
     def __init__(self, path: str | Path, properties: Mapping[str, Any], methods: Sequence[str],
                  tasks: Sequence[str], *, max_views: int = MAX_VIEWS,
                  clock: Callable[[], float] = time.monotonic, stream: str | None = None,
-                 query_gains: bool = False) -> None:
+                 query_gains: bool = False, images: bool = True) -> None:
+        """``images=False`` (protocol ``record = "beliefs"``) leaves out the camera images and the
+        sampled human views: the dialogue, the 3D scene, the beliefs and the KL stay."""
         missing = [k for k in ("study", "participant") if k not in properties]
         if missing:
             raise UserError(f"recording properties lack {missing}; pass study and participant")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.methods, self.tasks = list(methods), list(tasks)
-        self.max_views = max_views
+        self.max_views, self.images = max_views, images
         self._clock, self._t0 = clock, clock()
         study, participant = str(properties["study"]), str(properties["participant"])
         # A dedicated stream (not the global one) so several recordings can live in one process.
@@ -255,7 +257,7 @@ class SessionRecording:
         if task_name not in self._task_static:
             self._log_task_static(task_name, truth.classes, snapshot)
         self._log_world(task_name, snapshot)
-        for cam in CAMERA_NAMES:
+        for cam in CAMERA_NAMES if self.images else ():
             image = rr.Image(step.images[cam])
             rec.log(f"{p}/cameras/{cam}", image)
             rec.log(f"{p}/world/cameras/{cam}/image", image)
@@ -277,7 +279,7 @@ class SessionRecording:
             colour = method_colour(m, self.methods.index(m) if m in self.methods else 0)
             for measure in MEASURES:
                 rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64), color=colour))
-            views = out.get("human_views")
+            views = out.get("human_views") if self.images else None
             if views is not None:
                 rec.log(f"{p}/methods/{m}/human_view", rr.Image(mosaic(views, self.max_views)))
         for measure, per_method in kl.items():

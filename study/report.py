@@ -47,7 +47,7 @@ SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
     "participants": list, "created": str,
 }
 PARTICIPANT_FIELDS: dict[str, type | tuple[type, ...]] = {
-    "id": str, "kind": str, "task_order": list, "seed": int, "recording": str,
+    "id": str, "kind": str, "task_order": list, "seed": int, "recording": (str, type(None)),  # None: record = "none"
 }
 
 
@@ -108,7 +108,8 @@ def _check_fields(obj: Any, spec: dict, path: Path, where: str) -> None:
         raise UserError(f"{path}: '{where or 'the top level'}' must be a JSON object.")
     for key, typ in spec.items():
         val = obj.get(key)
-        if val is None or not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
+        nullable = isinstance(typ, tuple) and type(None) in typ
+        if key not in obj or (val is None and not nullable) or not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
             raise _field_error(path, where, key, f"a {getattr(typ, '__name__', typ)}"
                                + (" (missing)" if key not in obj else ""))
 
@@ -330,6 +331,8 @@ def recording_problems(session: dict[str, Any], folder: Path) -> list[str]:
     """The participants' recordings that are missing or empty (the report still links them)."""
     problems = []
     for p in session["participants"]:
+        if p.get("recording") is None:  # record = "none": nothing to link
+            continue
         path = folder / p["recording"]
         if not path.is_file():
             problems.append(f"{path} is missing")
@@ -359,14 +362,36 @@ def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) ->
               rows=[[k, str(v)] for k, v in orders.items()]),
         Block("heading", "Participants"),
         Block("para", ", ".join(f"{v} {k}" for k, v in kinds.items()) + "."),
-        *(Block("para", f"Warning: recording {w}; its link below does not open a session "
-                "(rerun that participant, or restore the file).")
-          for w in recording_problems(session, folder)),
-        Block("rrd", headers=["ID", "Kind", "Task order", "Seed", "Recording", "Open with"],
-              rows=[[p["id"], p["kind"], " → ".join(p["task_order"]), str(p["seed"]),
-                     p["recording"], str(folder / p["recording"])]
-                    for p in session["participants"]]),
+        *_problem_blocks(recording_problems(session, folder)),
+        *_recording_blocks(session, folder),
     ]
+
+
+MAX_LISTED = 24  # participants listed with their recordings; a large study lists the first ones
+
+
+def _problem_blocks(problems: list[str]) -> list[Block]:
+    """One warning per unusable recording, or one summary when there are many."""
+    fix = "its link below does not open a session (rerun that participant, or restore the file)"
+    if len(problems) <= 3:
+        return [Block("para", f"Warning: recording {w}; {fix}.") for w in problems]
+    return [Block("para", f"Warning: {len(problems)} recordings are unusable ({'; '.join(problems[:3])}; …); "
+                  f"each {fix.removeprefix('its ')}.")]
+
+
+def _recording_blocks(session: dict[str, Any], folder: Path) -> list[Block]:
+    """The participants' recordings with the command that opens each, at most MAX_LISTED of them."""
+    people = [p for p in session["participants"] if p.get("recording") is not None]
+    if not people:
+        return [Block("para", f"No recordings: the protocol sets record = \"{session.get('record', 'none')}\"; "
+                      "results.csv holds every measure.")]
+    blocks = [Block("rrd", headers=["ID", "Kind", "Task order", "Seed", "Recording", "Open with"],
+                    rows=[[p["id"], p["kind"], " → ".join(p["task_order"]), str(p["seed"]),
+                           p["recording"], str(folder / p["recording"])] for p in people[:MAX_LISTED]])]
+    if len(people) > MAX_LISTED:
+        blocks.append(Block("para", f"… and {len(people) - MAX_LISTED} more recordings in {folder} "
+                            "(session.json lists every participant with its recording)."))
+    return blocks
 
 
 def _task_blocks(df: pd.DataFrame, res: RMAnalysis, task: str, methods: list[str],

@@ -224,9 +224,11 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
     props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
              "code_version": code_version(), "kind": spec.kind,
              "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
-    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream,
-                           query_gains=protocol.query_design)
-    _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by _run_guarded if this run fails
+    rec = None
+    if protocol.record != "none":
+        rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream,
+                               query_gains=protocol.query_design, images=protocol.record == "full")
+        _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by _run_guarded if this run fails
     t_start, rerun_s, session_time = time.perf_counter(), 0.0, 0.0
     written = []
     for task_name in order:
@@ -263,8 +265,9 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
                                      "value": _fmt(values[m][measure]), **design.columns(plan)})
                 kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
                 t0 = time.perf_counter()
-                rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
-                             session_time=session_time, decision=decision)
+                if rec is not None:
+                    rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
+                                 session_time=session_time, decision=decision)
                 rerun_s += time.perf_counter() - t0
             rows += design.episode_rows(plan, {"study": protocol.study, "participant": spec.id, "task": task_name},
                                         step, values, _fmt)
@@ -284,9 +287,10 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
             participant.assert_consumed(protocol.episodes_per_task)
         task.close()
     t0 = time.perf_counter()
-    rec.close()
-    rerun_s += time.perf_counter() - t0
-    verify_recording(out / f"{spec.id}.rrd")
+    if rec is not None:
+        rec.close()
+        rerun_s += time.perf_counter() - t0
+        verify_recording(out / f"{spec.id}.rrd")
     atomic_write(done_path, json.dumps({"participant": spec.id, "episodes": len(stored)}) + "\n")
     _OPEN.pop(out / f"{spec.id}.rrd", None)
     return {"participant": spec.id, "skipped": False, "written": len(written),
@@ -429,7 +433,9 @@ def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
         "particles": protocol.particles, "seed": protocol.seed, "counterbalance": protocol.counterbalance, "dv": "human_belief_kl",
         "measures": list(MEASURES), "model_preset": protocol.preset, "checkpoints": checksums,
         "participants": [{"id": s.id, "kind": "replay" if s.kind == "keylog" else s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
-                          "recording": f"{s.id}.rrd"} for i, s in enumerate(protocol.participants)],
+                          "recording": None if protocol.record == "none" else f"{s.id}.rrd"}
+                         for i, s in enumerate(protocol.participants)],
+        "record": protocol.record,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         **manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
     }

@@ -221,7 +221,7 @@ def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: 
     """Raise when the code now builds another model than the sidecar describes; else return the
     freshly built (untrained) module of the code's config, ready for the weights."""
     import leapt
-    from leapt.data import TRAIN_ROLES
+    from leapt.data import roles_read
     from leapt.models import ModelConfig
     from leapt.presets import model_config
     from leapt.spec import ModalitySpec
@@ -241,8 +241,9 @@ def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: 
         raise ShippedModelError(f"{side}: field `specs` holds an entry that is not a modality spec "
                                 f"({type(err).__name__}: {err}); {retrain_hint(task, name, preset)}") from None
     if specs is not None:
-        now = {s.name: s.to_dict() for s in specs if s.role in TRAIN_ROLES}
-        then = {s.name: s.to_dict() for s in stored_specs if s.role in TRAIN_ROLES}
+        roles = roles_read(name)
+        now = {s.name: s.to_dict() for s in specs if s.role in roles}
+        then = {s.name: s.to_dict() for s in stored_specs if s.role in roles}
         if now != then:
             diff = sorted(k for k in set(now) | set(then) if now.get(k) != then.get(k))
             raise _stale(side, f"trained on other modalities than the task declares now (differ: {diff})", task, name, preset)

@@ -104,11 +104,13 @@ def check_perspective(model, ds, episodes: np.ndarray, clf, held_out: dict[str, 
     shows = clf.predict(true_views) == lab
     ys = ds.arrays["world_image"][episodes].reshape(-1, *ds.arrays["world_image"].shape[2:])[shows]
     poses = ds.arrays["robot_pose"][episodes].reshape(len(lab), -1)[shows]
+    scene = {s.name: ds.arrays[s.name][episodes].reshape(len(lab), -1)[shows] for s in model.scene_specs}
     lab = lab[shows]
     model.eval()
     right = 0
     for i in range(0, len(ys), 64):
-        views = model.render({"world_image": torch.as_tensor(ys[i : i + 64])}, torch.as_tensor(poses[i : i + 64]))
+        inputs = {"world_image": torch.as_tensor(ys[i : i + 64]), **{k: torch.as_tensor(v[i : i + 64]) for k, v in scene.items()}}
+        views = model.render(inputs, torch.as_tensor(poses[i : i + 64]))
         pred = clf.predict(np.asarray(views["robot_image"]))
         right += int((pred == lab[i : i + 64]).sum())
     return ModelCheck("perspective", held_out, recon_accuracy=right / max(len(ys), 1))

@@ -116,5 +116,10 @@ def test_bad_input(call, match):
         call()
 
 
-def test_default_eps_is_the_spec():
-    assert metrics.EPS == 1e-3
+def test_default_smoothing_gives_the_spec_kl_of_a_wrong_one_hot():
+    """SPEC §5 (ε = 1e-3): all N samples on one class when the truth is another class, K = 2:
+    p̂ = (1+ε, ε)/(1+2ε), p = (ε, 1+ε)/(1+2ε), so KL = ((1+ε) − ε)/(1+2ε) · ln((1+ε)/ε) = ln((1+ε)/ε)/(1+2ε)."""
+    eps = 1e-3
+    want = np.log((1 + eps) / eps) / (1 + 2 * eps)
+    assert metrics.kl_of_labels([0] * 50, [0.0, 1.0]) == pytest.approx(want, rel=1e-9)
+    assert metrics.kl_of_labels([1] * 50, [0.0, 1.0]) == pytest.approx(0.0, abs=1e-12)

@@ -234,3 +234,47 @@ def test_select_streams_gathers_every_per_stream_state(ds):
         torch.testing.assert_close(moved["inf"], want)
         torch.testing.assert_close(moved["prev"]["h"], live.human["prev"]["h"][idx])
         assert moved["noise"] is live.human["noise"]  # each stream keeps its own noise
+
+
+def _with_scene(ds):
+    """The synthetic dataset plus a scene modality (state the robot knows that y does not show)."""
+    from leapt.dataset_io import Dataset
+    from leapt.spec import ModalitySpec
+
+    E, T = ds.arrays["world_image"].shape[:2]
+    scene = np.linspace(-1, 1, E * T, dtype=np.float32).reshape(E, T, 1)
+    return Dataset([*ds.specs, ModalitySpec("table_pos", "vector", (1,), "scene")],
+                   {**ds.arrays, "table_pos": scene}, ds.manifest)
+
+
+def test_perspective_reads_the_scene_state(ds):
+    """d_chi's view depends on the scene input (Table-Assembly: where the table is), a missing
+    scene input is a clear error, and a world model never reads it."""
+    sds = _with_scene(ds)
+    pt = PerspectiveModel(sds.specs, SMALL).eval()
+    world = {"world_image": torch.as_tensor(sds.arrays["world_image"][0, :2])}
+    pose = torch.as_tensor(sds.arrays["robot_pose"][0, :2])
+    left = pt(dict(world, table_pos=torch.full((2, 1), -1.0)), pose)["robot_image"]
+    right = pt(dict(world, table_pos=torch.full((2, 1), 1.0)), pose)["robot_image"]
+    assert not torch.allclose(left, right)
+    with pytest.raises(KeyError, match="scene state"):
+        pt(world, pose)
+    loss, _ = pt.loss(to_batch(sds, np.arange(6)))
+    loss.backward()
+    assert float(pt.pose_mlp[0].weight.grad[:, -1].abs().sum()) > 0  # the scene column learns
+    model = build_model("leapt_gru", sds.specs, SMALL)
+    assert "table_pos" not in [s.name for s in model.input_specs]
+
+
+def test_live_belief_passes_the_scene_state_to_d_chi(ds):
+    sds = _with_scene(ds)
+    model, pt = build_model("leapt_gru", sds.specs, SMALL), PerspectiveModel(sds.specs, SMALL)
+    step = {k: v[0, 0] for k, v in sds.arrays.items()}
+    views = []
+    for value in (-1.0, 1.0):
+        live = LiveBelief(model, pt, n=3, seed=0)
+        live.observe(dict(step, table_pos=np.array([value], np.float32)))
+        views.append(live.predict_human_view(step["human_pose"], 3)["robot_image"])
+    assert not torch.equal(views[0], views[1])
+    with pytest.raises(KeyError, match="scene inputs"):
+        LiveBelief(model, pt, n=3, seed=0).observe({k: v for k, v in step.items() if k != "table_pos"})

@@ -167,9 +167,35 @@ def test_mosaic_and_blueprint():
     assert (m[4:8, 0:4] == views[4]).all() and (m[4:8, 4:] == 0).all()
     with pytest.raises(ValueError):
         mosaic(np.zeros((0, 4, 4, 3), np.uint8))
-    default_blueprint(METHODS, TASKS)  # builds
     with pytest.raises(ValueError):
         default_blueprint(METHODS, [])
+
+
+def _views(container) -> list:
+    """Every view of a blueprint container, depth first."""
+    kids = getattr(container, "contents", None)
+    if type(container).__name__ in ("Tabs", "Vertical", "Horizontal", "Grid"):
+        return [v for k in kids for v in _views(k)]
+    return [container]
+
+
+def test_blueprint_shows_what_the_session_logs(session):
+    """One tab per task; every view's origin is an entity the session wrote (or its parent), and
+    every method has its robot-belief, human-belief and sampled-view panels."""
+    path, _ = session
+    found = read_entities(path)
+    bp = default_blueprint(METHODS, TASKS)
+    tabs = bp.root_container.contents
+    assert [t.name for t in tabs] == list(TASKS)
+    for task, tab in zip(TASKS, tabs, strict=True):
+        views = _views(tab)
+        for v in views:
+            origin = str(v.origin)
+            assert origin.startswith(f"/{task}/"), f"{v.name}: origin {origin} outside its task's tab"
+            assert any(e == origin or e.startswith(origin + "/") for e in found), f"{v.name}: nothing logged at {origin}"
+        origins = {str(v.origin) for v in views}
+        for m in METHODS:
+            assert {f"/{task}/methods/{m}/{ms}" for ms in MEASURES} | {f"/{task}/methods/{m}/human_view"} <= origins
 
 
 def test_snapshot_geometry():

@@ -94,3 +94,31 @@ def test_malformed_protocol_exits_2_before_any_work(tmp_path, edit, capsys):
     assert main(["run", str(bad), "--out", str(out)]) == 2
     assert not out.exists()
     assert str(bad) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode", ["beliefs", "none"])
+def test_record_setting_keeps_the_results_and_drops_what_it_says(finished, ckpt, tmp_path, mode):
+    """record = "beliefs": a verified .rrd with the dialogue, beliefs and KL but no image streams,
+    and smaller than the full one (Rerun's per-chunk overhead stays); record = "none": no .rrd at all.
+    results.csv is the same."""
+    protocol = tmp_path / "smoke.toml"
+    protocol.write_text(SMOKE.read_text().replace('model_preset = "pilot"', f'model_preset = "pilot"\nrecord = "{mode}"'))
+    out = tmp_path / "out"
+    assert main(["run", str(protocol), "--out", str(out), "--checkpoints", str(ckpt), "--jobs", "1"]) == 0
+    assert (out / "results.csv").read_bytes() == (finished / "results.csv").read_bytes()
+    report = (out / "report.md").read_text()
+    if mode == "none":
+        assert not list(out.glob("*.rrd"))
+        assert 'record = "none"' in report and "is missing" not in report
+        return
+    for pid in ("S01", "S02"):
+        path = out / f"{pid}.rrd"
+        verify_recording(path)
+        entities = read_entities(path)
+        images = {f"/{t}/{where}" for t in ("fetch_tool", "table_assembly") for c in ("robot", "human", "world")
+                  for where in (f"cameras/{c}", f"world/cameras/{c}/image")}
+        assert not images & set(entities)
+        assert not any(e.endswith("/human_view") for e in entities)
+        assert len(entities["/fetch_tool/methods/leapt_gru/robot_belief"]) == 5
+        assert len(entities["/table_assembly/metrics/kl/human_belief/baseline_d"]) == 10
+        assert path.stat().st_size < 0.75 * (finished / f"{pid}.rrd").stat().st_size

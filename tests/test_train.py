@@ -59,8 +59,14 @@ def test_finished_run_is_not_retrained(tmp_path):
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     p = tmp_path / "d.pt"
     first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
+    written = p.stat().st_mtime_ns
     again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
+    # skipped, not retrained: a retrain would give the same checksum, but would rewrite the file
+    assert again.get("skipped") is True and not first.get("skipped")
+    assert p.stat().st_mtime_ns == written
     assert first["content_checksum"] == again["content_checksum"]
+    other = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(2), p)  # other settings: retrained
+    assert not other.get("skipped") and p.stat().st_mtime_ns != written
 
 
 def test_batches_are_whole_episodes():

@@ -287,7 +287,17 @@ class Task(ABC):
             ModalitySpec(f"label_{self.label_name}", "index", (), "label"),
             ModalitySpec("robot_belief", "vector", (k,), "truth"),
             ModalitySpec("human_belief", "vector", (k,), "truth"),
+            *self.scene_specs(),
         ]
+
+    def scene_specs(self) -> list[ModalitySpec]:
+        """State the robot knows that the task-complete view does not show, which d_chi reads
+        beside the pose (role ``scene``); none by default."""
+        return []
+
+    def scene_arrays(self, step: Step) -> dict[str, np.ndarray]:
+        """This step's values of :meth:`scene_specs`."""
+        return {}
 
     def step_arrays(self, step: Step) -> dict[str, np.ndarray]:
         """One step as the arrays named by :meth:`modality_specs`."""
@@ -305,6 +315,7 @@ class Task(ABC):
             f"label_{self.label_name}": np.int64(step.truth.label),
             "robot_belief": step.truth.robot_belief.astype(np.float32),
             "human_belief": step.truth.human_belief.astype(np.float32),
+            **self.scene_arrays(step),
         }
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from leapt.spec import ModalitySpec
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
 from study.tasks.vocab import Vocab
@@ -24,6 +25,11 @@ AGENT_Y = {"robot": 0.8, "human": -0.8}  # far and near side; `swap_sides` excha
 AGENT_Z_RANGE = (0.38, 1.35)
 AGENT_X_RANGE = (-0.45, 0.45)
 MOVE = 0.0667  # agent move step in data collection
+# The socket's half sizes: 10 cm wide and 10 cm tall, so that from a low seat it spans ~8 px of the
+# 64-px ego view (at 7 x 5 cm, 3-4 px, d_chi's renders lost it and read every low view as aligned).
+SOCKET = (0.05, 0.05, 0.05)
+EGO_FOVY = 38  # degrees; narrower than the other tasks' 55 so that the gap under the table, where
+# the answer bins differ by a few centimetres, fills the 64-px view
 
 
 def d_bin(d: float) -> str:
@@ -101,8 +107,8 @@ class TableAssembly(Task):
                                 orthographic=True),
         ]
         hole = f"""<body name="hole" mocap="true" pos="0 0 -20">
-              {scene.box_geom("socket", "0 0 0.025", "0.035 0.035 0.025", "0.1 0.2 0.85 1")}
-              {scene.box_geom("socket_mouth", "0 0 0.051", "0.018 0.018 0.001", "0.02 0.02 0.05 1")}
+              {scene.box_geom("socket", f"0 0 {SOCKET[2]}", " ".join(map(str, SOCKET)), "0.1 0.25 0.95 1")}
+              {scene.box_geom("socket_mouth", f"0 0 {2 * SOCKET[2] + 0.001}", "0.025 0.025 0.001", "0.02 0.02 0.05 1")}
             </body>
             <body name="hole_marker" mocap="true" pos="0 0 -20">
               {scene.box_geom("hole_marker", "0 0 0", "0.03 0.2 0.003", "0.1 0.2 0.85 1",
@@ -113,7 +119,7 @@ class TableAssembly(Task):
               <geom name="peg" type="cylinder" fromto="0 0 -0.02 0 0 -0.24" size="0.03"
                     rgba="0.9 0.15 0.1 1" group="1" contype="0" conaffinity="0"/>
             </body>"""
-        return "\n".join(static + [hole, table, scene.agent_xml("robot", 55), scene.agent_xml("human", 55)])
+        return "\n".join(static + [hole, table, scene.agent_xml("robot", EGO_FOVY), scene.agent_xml("human", EGO_FOVY)])
 
     # ---- state ----------------------------------------------------------------------------
     def reset_state(self, rng: np.random.Generator, hole: int | None = None, table_x: float | None = 0.0,
@@ -236,6 +242,15 @@ class TableAssembly(Task):
             human_belief=human,
             fine={"d_values": self.d_values(), "robot": robot_fine, "human": human_fine},
         )
+
+    # ---- what d_chi reads beside y ---------------------------------------------------------
+    def scene_specs(self) -> list[ModalitySpec]:
+        # y shows d (peg to hole) but not where the table is, and the human's view shows both:
+        # without it d_chi cannot draw the human's view (every method's visual PT was 2.05 nats).
+        return [ModalitySpec("table_pos", "vector", (1,), "scene")]
+
+    def scene_arrays(self, step: Step) -> dict[str, np.ndarray]:
+        return {"table_pos": np.array([step.truth.state["table_x"] / TABLE_LIMIT], dtype=np.float32)}
 
     # ---- data collection ------------------------------------------------------------------
     def collection_options(self, rng: np.random.Generator) -> dict:
