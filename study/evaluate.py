@@ -45,10 +45,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from study import metrics
+from study import metrics, names
 
-TASKS = ("fetch_tool", "table_assembly", "false_belief")
-METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+TASKS, METHODS = names.TASKS, names.METHODS
 FIELDS = ("task", "condition", "method", "episode", "step", "measure", "value")
 KL_MEASURES = ("robot_belief", "visual_pt", "belief_pt")
 EXTRA_KL = ("belief_pt_true", "belief_pt_cond")
@@ -510,10 +509,8 @@ def _md(df: Any) -> str:
 
 
 # ---- figures --------------------------------------------------------------------------------
-LABELS = {"leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU", "baseline_s": "Baseline-S",
-          "baseline_d": "Baseline-D", LIMIT: "exact sampler (N)"}
-COLOURS = {"leapt_transformer": "tab:red", "leapt_gru": "tab:orange", "baseline_s": "tab:blue",
-           "baseline_d": "tab:green", LIMIT: "0.4"}
+LABELS = {**{m: names.DISPLAY[m] for m in METHODS}, LIMIT: "exact sampler (N)"}
+COLOURS = {**{m: names.hex_colour(m) for m in METHODS}, LIMIT: "0.4"}
 ROW_TITLES = {"robot_belief": "robot belief", "visual_pt": "visual PT", "belief_pt": "belief PT"}
 
 

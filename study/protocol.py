@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from study import names
 from study.errors import UserError
 
-STUDY_TASKS = ("fetch_tool", "table_assembly")
-METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+STUDY_TASKS, METHODS = names.STUDY_TASKS, names.METHODS
 PRESETS = ("pilot", "paper")
 SCRIPTED_KEYS = {"seed", "rt_median", "rt_sigma", "rt_min", "coarse_rate", "error_rate"}
 # Allowed range (inclusive unless noted) of each scripted parameter: (low, high, low_open).

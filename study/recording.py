@@ -38,6 +38,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from study import names
 from study.errors import UserError
 
 APPLICATION_ID = "leapt_study"
@@ -46,14 +47,7 @@ CAMERA_NAMES = ("robot", "human", "world")
 TIMELINE_STEP, TIMELINE_TIME = "step", "session_time"
 MAX_VIEWS = 8  # views per mosaic: 8 x 64x64x3 per method and step keeps files small
 TRUTH_COLOUR = (150, 150, 150)
-METHOD_COLOURS = {  # fixed per method so every plot and chart agrees
-    "leapt_transformer": (230, 85, 13),
-    "leapt_gru": (253, 174, 107),
-    "baseline_s": (49, 130, 189),
-    "baseline_d": (158, 202, 225),
-}
 EYE_POSITION, EYE_TARGET = (2.6, 0.3, 2.1), (0.0, 0.0, 0.75)  # the 3D view: from the side, clear of the walls
-_PALETTE = ((117, 107, 177), (49, 163, 84), (222, 45, 38), (99, 99, 99))
 _POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
 LOOPBACK = "127.0.0.1"  # every viewer and server this project starts binds here only
 STREAM_FLUSH_S = 30.0  # how long closing a streamed recording waits for the viewer
@@ -65,7 +59,7 @@ class RecordingError(UserError):
 
 def method_colour(method: str, index: int = 0) -> tuple[int, int, int]:
     """The colour of `method` in every chart (a palette colour for methods not in the paper)."""
-    return METHOD_COLOURS.get(method, _PALETTE[index % len(_PALETTE)])
+    return names.rgb(method, index)
 
 
 def recording_id(study: str, participant: str) -> str:

@@ -26,21 +26,15 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats as sps  # noqa: E402
 
-from study import apa  # noqa: E402
+from study import apa, names  # noqa: E402
 from study.errors import UserError  # noqa: E402
 from study.outputs import atomic_write, check_output_dir  # noqa: E402
 from study.stats import RMAnalysis, analyze  # noqa: E402
 
-TASKS = ("fetch_tool", "table_assembly")
-METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
-DISPLAY = {"leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
-           "baseline_s": "Baseline-S", "baseline_d": "Baseline-D",
-           "fetch_tool": "Fetch-Tool", "table_assembly": "Table-Assembly",
-           "human_belief_kl": "human-belief KL", "robot_belief_kl": "robot-belief KL"}
+TASKS, METHODS, DISPLAY = names.STUDY_TASKS, names.METHODS, names.DISPLAY
 TITLE = "LEAPT human study report"
 COLUMNS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 CURVE_MEASURES = ("human_belief_kl", "robot_belief_kl")
-COLORS = ("#1f77b4", "#2ca02c", "#ff7f0e", "#d62728", "#9467bd", "#8c564b")
 SESSION_FIELDS: dict[str, type | tuple[type, ...]] = {
     "study": str, "protocol_file": str, "protocol_sha256": str, "code_version": str,
     "tasks": list, "methods": list, "episodes_per_task": int, "dv": str,
@@ -269,7 +263,7 @@ def box_figure(res: RMAnalysis, title: str, ylabel: str) -> bytes:
     for i in range(wide.shape[0]):
         ax.plot(xs[i], wide.iloc[i].to_numpy(), color="0.6", lw=0.7, alpha=0.6, zorder=1)
     for j in range(len(conds)):
-        ax.scatter(xs[:, j], wide.iloc[:, j], s=14, color=COLORS[j % len(COLORS)], zorder=2)
+        ax.scatter(xs[:, j], wide.iloc[:, j], s=14, color=names.hex_colour(conds[j], j), zorder=2)
     _brackets(ax, res, conds, float(np.nanmax(wide.to_numpy())), float(np.ptp(wide.to_numpy())))
     ax.set_xticks(range(len(conds)), [DISPLAY.get(c, c) for c in conds])
     ax.set_ylabel(f"{DISPLAY.get(ylabel, ylabel)} (participant mean)")
@@ -301,7 +295,7 @@ def curve_figure(df: pd.DataFrame, task: str, methods: list[str], title: str) ->
         cur = step_curves(df, task, meas)
         for j, m in enumerate(methods):
             c = cur[cur["method"] == m].sort_values("step")
-            color = COLORS[j % len(COLORS)]
+            color = names.hex_colour(m, j)
             ax.plot(c["step"], c["mean"], color=color, label=DISPLAY.get(m, m))
             ax.fill_between(c["step"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
         ax.set_xlabel("step")

@@ -124,3 +124,9 @@ def test_record_setting(tmp_path):
     assert load_protocol(write(tmp_path, text)).record == "beliefs"
     with pytest.raises(UserError, match=r"\[study\.record\] unknown mode 'images'"):
         load_protocol(write(tmp_path, text.replace('"beliefs"', '"images"')))
+
+
+def test_the_generated_1000_participant_protocol_validates():
+    p = load_protocol(Path("protocols/simulated_1000.toml"))
+    assert len(p.participants) == len({s.id for s in p.participants}) == 1000
+    assert p.record == "beliefs" and all(0 <= s.params["error_rate"] <= 0.2 for s in p.participants)

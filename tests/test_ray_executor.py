@@ -176,6 +176,17 @@ def test_ray_executor_on_a_cluster_gives_the_local_results(cluster, ckpt, local,
     assert all(ipaddress.ip_address(a.rsplit(":", 1)[0]).is_loopback for a in listening_addresses(pid))
 
 
+def test_ray_executor_with_record_none_returns_rows_and_no_recording(cluster, ckpt, local, tmp_path):
+    address, _, _ = cluster
+    protocol = tmp_path / "smoke.toml"
+    protocol.write_text(SMOKE.read_text().replace('model_preset = "pilot"', 'model_preset = "pilot"\nrecord = "none"'))
+    out = tmp_path / "ray"
+    assert main(["run", str(protocol), "--out", str(out), "--models", str(ckpt), "--no-report",
+                 "--executor", "ray", "--address", address]) == 0
+    assert (out / "results.csv").read_bytes() == (local / "results.csv").read_bytes()
+    assert not list(out.glob("*.rrd")) and len(list((out / "parts").glob("*.done"))) == 2
+
+
 def test_own_local_cluster_and_a_lost_worker_is_retried(ckpt, local, tmp_path, monkeypatch):
     if not ray_installed():
         _no_ray()

@@ -13,12 +13,13 @@ from pathlib import Path
 
 from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
+from study import names
 from study.dialogue import episode_seed, run_dialogue_episode, write_rows
 from study.errors import UserError
 from study.outputs import check_output_file
 from study.protocol import MAX_EPISODES, MAX_SEED, id_problem
 
-LIVE_TASKS = ("fetch_tool", "table_assembly")
+LIVE_TASKS = names.STUDY_TASKS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
