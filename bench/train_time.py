@@ -59,7 +59,7 @@ def main() -> None:
             rows.append((m, steps, wall, est))
             print(f"{m:20s} pilot {steps:5d} steps {wall:7.0f} s   paper (est.) {steps_for(paper, paper_train, m):6d} steps {est / 60:7.1f} min", flush=True)
     total, total_paper = sum(r[2] for r in rows), sum(r[3] for r in rows)
-    print(f"{'all':20s} pilot {total / 60:.1f} min (target <= 10 min)   paper (est.) {total_paper / 60:.0f} min on this CPU")
+    print(f"{'all':20s} pilot {total / 60:.1f} min (target <= 15 min, the science issue)   paper (est.) {total_paper / 60:.0f} min on this CPU")
 
 
 if __name__ == "__main__":

@@ -99,7 +99,7 @@ class EvalConfig:
     progress: bool = True
     #: belief-PT human streams: "dialogue" (the task's rule, with the dialogue; default), "silent"
     #: (the task's rule, no dialogue) or "shared" (every robot input, the task's rule ignored)
-    human_inputs: str = "dialogue"
+    human_inputs: str = "task"
 
 
 # ---- test conditions ------------------------------------------------------------------------
@@ -286,7 +286,7 @@ def _latents(lb: MethodLike) -> np.ndarray | None:
 
 def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods: dict[str, MethodLike],
                      classifiers: dict[str, ClassifierLike], n: int, seed: int, keep_latents: bool = False,
-                     keep_sheet: bool = False, human_inputs: str = "dialogue") -> EpisodeOutput:
+                     keep_sheet: bool = False, human_inputs: str = "task") -> EpisodeOutput:
     """All measures of one test episode for every method (each method reset with its own seed)."""
     records = run_world(task, plan)
     hyps = hypothesis_truths(scratch, plan, records)
@@ -318,8 +318,9 @@ def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods:
         lb.reset(seed=int(np.random.SeedSequence([seed, TASKS.index(name), episode, i]).generate_state(1)[0]))
         for t, (rec, hyp) in enumerate(zip(records, hyps, strict=True)):
             tr = rec.step.truth
+            hears = None if human_inputs == "task" else human_inputs == "dialogue"
             lb.observe(rec.arrays, human=None if human_inputs == "shared"
-                       else task.human_stream_inputs(rec.step, dialogue=human_inputs == "dialogue"))
+                       else task.human_stream_inputs(rec.step, dialogue=hears))
             robot = classifiers["world"].predict(_images(lb.sample_world(n)))
             views_img = _images(lb.predict_human_view(rec.arrays["human_pose"], n), EGO_IMAGE)
             belief_img = _images(lb.predict_human_belief(n))

@@ -233,6 +233,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
     written = []
     for task_name in order:
         task = make_task(task_name)
+        _OPEN_TASKS.append(task)  # closed by _run_guarded if this run fails or is stopped
         models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
         participant = make_participant(protocol, spec, task_name)
         # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
@@ -286,6 +287,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
         if isinstance(participant, ReplayParticipant):
             participant.assert_consumed(protocol.episodes_per_task)
         task.close()
+        _OPEN_TASKS.remove(task)
     t0 = time.perf_counter()
     if rec is not None:
         rec.close()
@@ -298,6 +300,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
 
 
 _OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
+_OPEN_TASKS: list = []  # its simulators (an EGL context left to the interpreter's exit raises there)
 
 
 def _run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
@@ -314,6 +317,11 @@ def _run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
                 pass
             Path(path).unlink(missing_ok=True)
             _OPEN.pop(path, None)
+        while _OPEN_TASKS:
+            try:
+                _OPEN_TASKS.pop().close()
+            except Exception:  # noqa: BLE001 - the run is failing anyway; its own error is raised
+                pass
         if isinstance(err, KeyLogError):
             raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
         if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:

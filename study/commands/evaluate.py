@@ -25,10 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--models", "--checkpoints", dest="models", default="models/pilot", metavar="DIR",
                    help="trained models and classifiers: a shipped folder (default models/pilot) or a raw "
                    "training folder such as checkpoints")
-    p.add_argument("--human-inputs", choices=["dialogue", "silent", "shared"], default="dialogue",
+    p.add_argument("--human-inputs", choices=["task", "dialogue", "silent", "shared"], default="task",
                    help="what the belief-PT human streams are fed besides the rendered views: the task's rule "
-                   "with the dialogue (default; e.g. no robot action seen while away), the same without the "
-                   "dialogue (silent), or every robot input (shared)")
+                   "(default: e.g. no robot action seen while away, and the dialogue where the task's "
+                   "measurement chose it), that rule with the dialogue, without it (silent), or every robot "
+                   "input (shared)")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bars")
     p.add_argument("--force", action="store_true",
                    help="overwrite results.csv, summary.md, meta.json or results_*.png that no evaluate wrote")

@@ -260,14 +260,18 @@ class Task(ABC):
         ``index`` and to mix in the session's own policy and the test conditions (SPEC §4)."""
         return CollectionPlan("random", self.collection_options(rng), lambda step: (*self.random_action(rng), None))
 
-    def human_stream_inputs(self, step: Step, dialogue: bool = True) -> dict[str, np.ndarray]:
+    #: Whether belief-PT human streams are fed the dialogue (the robot's query and the human's own
+    #: answer), chosen per task by measurement (docs/MODELS.md, "What the human streams are fed").
+    streams_hear_dialogue: bool = True
+
+    def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
         """Inference inputs that belief-PT human streams receive instead of the robot's.
 
-        With ``dialogue`` (the default, chosen by measurement: docs/MODELS.md, "What the human
-        streams are fed") the human hears the robot's query and knows the answer they gave, so
-        the streams get the robot's message and query; without it they get none (message
-        "nothing", query "none"). Tasks override this for what the human does not perceive."""
-        if dialogue:
+        With ``dialogue`` (default: the task's :attr:`streams_hear_dialogue`) the human hears the
+        robot's query and knows the answer they gave, so the streams get the robot's message and
+        query; without it they get none (message "nothing", query "none"). Tasks override this
+        for what the human does not perceive."""
+        if self.streams_hear_dialogue if dialogue is None else dialogue:
             return {}
         return {"message": self.vocab.encode_answer("nothing"), "query": self.vocab.encode_query("none")}
 

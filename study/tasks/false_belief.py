@@ -171,7 +171,7 @@ class FalseBelief(Task):
     def random_action(self, rng: np.random.Generator) -> tuple[str, str]:
         return self.robot_actions[int(rng.integers(len(self.robot_actions)))], "none"
 
-    def human_stream_inputs(self, step: Step, dialogue: bool = True) -> dict[str, np.ndarray]:
+    def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
         """Away from the boxes the human does not see what the robot does: its action is idle."""
         out = super().human_stream_inputs(step, dialogue)
         if step.truth.state["human_pose"] == "away":

@@ -86,6 +86,11 @@ class TableAssembly(Task):
     human_actions = ("idle", "move_left", "move_right", "move_up", "move_down")
     label_name = "d_bin"
     label_classes = BIN_CLASSES
+    # The human streams read the hole from their own (d_chi-rendered) low view; fed their own
+    # answers as well they were confidently wrong after the table moved (belief PT 2.44 / 2.17 for
+    # LEAPT-T / LEAPT-GRU with the dialogue, 1.53 / 1.13 without; docs/MODELS.md): in training a
+    # low near-side view never comes with informative answers (the high human cannot see).
+    streams_hear_dialogue = False
 
     def worldbody_xml(self) -> str:
         wood, base = "0.72 0.55 0.36 1", "0.45 0.45 0.48 1"
