@@ -9,7 +9,8 @@ human inference) plus ``sample_world`` and ``predict_human_view``. The shipped m
 fp32 and with bf16 autocast. The last row is the baseline measured in the same run: the bf16 step
 with Baseline-D's single latent decoded, rendered and tracked N times, as before `LiveBelief`
 computed one copy for a deterministic model; timings here move 2x between runs, the ratio is the
-figure.
+figure. The "copies" row is the step with the image conversions and activations as they were before
+they ran in place (the same values, more allocations).
 """
 
 from __future__ import annotations
@@ -41,6 +42,28 @@ def dataset(task: str):
     return make_dataset(episodes=8, T=5, seed=0), "synthetic"
 
 
+def _copying_conversions():
+    """Patch in the conversions as they were before this round's in-place ones (the baseline of
+    the "copies" row): a fresh tensor per operation, SiLU not in place. Returns an undo function."""
+    import leapt.models.base as base
+    import leapt.nets as nets
+    import leapt.perspective as perspective
+
+    def to_input(img):
+        return img.float().div(255.0).sub(0.5).permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last)
+
+    def to_image(x):
+        return ((x.float() + 0.5).clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+
+    saved = (nets.image_to_input, nets.run_stack, base.output_to_image, perspective.output_to_image)
+    nets.image_to_input, nets.run_stack = to_input, lambda stack, x: stack(x)
+    base.output_to_image = perspective.output_to_image = to_image
+
+    def undo():
+        nets.image_to_input, nets.run_stack, base.output_to_image, perspective.output_to_image = saved
+    return undo
+
+
 def load(task: str, method: str, models: Path, specs):
     from study import shipped
     from study.models_store import load_module
@@ -67,8 +90,9 @@ def main() -> None:
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
     T = ds.T
     results = {}
-    modes = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N")
+    modes = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N", "PT bf16, copies")
     for mode in modes:
+        undo = _copying_conversions() if mode == "PT bf16, copies" else None
         per = {m: [] for m in METHODS}
         total = []
         for e in range(args.episodes):
@@ -88,6 +112,8 @@ def main() -> None:
                     per[m].append(time.perf_counter() - t0)
                 total.append(time.perf_counter() - t_all)
         results[mode] = (per, total)
+        if undo is not None:
+            undo()
     print(f"data {src}, N={args.n} particles, {args.episodes} episodes x T{T}, {args.threads} thread(s); median ms per step")
     print(f"{'mode':16s} " + " ".join(f"{m:>18s}" for m in METHODS) + f" {'all four':>10s} {'p90 all':>8s}")
     for mode, (per, total) in results.items():
@@ -96,6 +122,9 @@ def main() -> None:
     new, old = np.median(results["observe+PT bf16"][1][1:]), np.median(results["PT bf16, D x N"][1][1:])
     print(f"ratio, the session step (observe+PT bf16) / the same with Baseline-D computed N times, "
           f"same run: {new / old:.2f} (target <= 50 ms on a quiet machine)")
+    copies = np.median(results["PT bf16, copies"][1][1:])
+    print(f"ratio, the session step / the same with copying image conversions and SiLU (before the "
+          f"in-place ones), same run: {new / copies:.2f}")
 
 
 if __name__ == "__main__":

@@ -161,3 +161,15 @@ def test_demo_has_true_effect_and_is_seeded(tmp_path):
     means = a[a["measure"] == "human_belief_kl"].groupby("method")["value"].mean()
     assert np.all(np.diff(means[["leapt_transformer", "leapt_gru", "baseline_s",
                                  "baseline_d"]].to_numpy()) > 0)
+
+
+def test_a_1000_participant_report_stays_a_summary(tmp_path):
+    """Summaries and figures, not one line per participant: the recordings list stops at 24 and
+    unusable recordings are one warning."""
+    rec = write_demo_results(tmp_path / "big", seed=1, n_participants=1000, episodes=1, steps=3)
+    (rec / "P07.rrd").write_bytes(b"not empty")  # one usable recording among the empty demo files
+    md, _ = write_report(rec, rec)
+    text = md.read_text()
+    assert len(text.splitlines()) < 200
+    assert "… and 976 more recordings" in text
+    assert text.count("Warning:") == 1 and "recordings are unusable" in text
