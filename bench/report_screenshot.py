@@ -17,8 +17,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the demo folder generator is test data
 
-from study.report import write_demo_results, write_report  # noqa: E402
+from demo_results import write_demo_results  # noqa: E402
+
+from study.report import write_report  # noqa: E402
 
 
 def chromium() -> str:

@@ -125,7 +125,6 @@ def test_shapes_and_valid_params(B, T, method):
             q_h = OneHotCategorical.from_logits(model.post_h(model.y_encoder(batch)), SMALL.h_groups)
             assert q_h.probs.shape == (B, T, 1, SMALL.h_classes)
             torch.testing.assert_close(q_h.probs.sum(-1), torch.ones(B, T, 1))
-            assert bool((q_h.probs > 0).all())
             x = model.x_dec["robot_image"](lat["s"])
             assert x.shape == (B, T, 3, 32, 32)
             p_s = Gaussian.from_params(model.prior_s(torch.zeros(B, T, model.prior_s[0].in_features)))

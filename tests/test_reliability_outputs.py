@@ -5,10 +5,10 @@ did not create (issue 12, cases 4, 7 and 9)."""
 from __future__ import annotations
 
 import pytest
+from demo_results import write_demo_results
 from reliability_env import one_sentence
 
 from study.cli import main
-from study.report import write_demo_results
 
 
 def snapshot(root):

@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 import pingouin as pg
 import pytest
+from demo_results import write_demo_results
 from scipy import stats as sps
 
 from study.cli import main
 from study.errors import UserError
-from study.report import step_curves, write_demo_results, write_report
+from study.report import step_curves, write_report
 
 
 @pytest.fixture(scope="module")
