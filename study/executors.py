@@ -48,6 +48,9 @@ LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 #: Test hook: a path `<dir>/<participant id>.crashed`; the first task of that participant creates
 #: the file and kills its worker process (a lost worker that Ray must retry).
 FAIL_ONCE_ENV = "LEAPT_RAY_FAIL_ONCE"
+#: The address this driver binds to when it joins a cluster on another machine (it binds 127.0.0.1
+#: otherwise); there is no default, so a driver never listens on an address nobody chose.
+NODE_IP_ENV = "LEAPT_RAY_NODE_IP"
 #: Environment variables the driver passes on to the workers (rendering backend and the hook).
 WORKER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", FAIL_ONCE_ENV)
 
@@ -73,7 +76,7 @@ def is_loopback(address: str | None) -> bool:
     if address is None:
         return True
     host = address.split("://", 1)[-1].rsplit(":", 1)[0].strip("[]")
-    if host == "localhost":
+    if host in ("localhost", "auto"):  # "auto": a cluster started on this machine
         return True
     try:
         return ipaddress.ip_address(host).is_loopback
@@ -219,6 +222,23 @@ def import_ray(address: str | None) -> Any:
     return ray
 
 
+def driver_address(address: str | None) -> str:
+    """The address the driver binds: 127.0.0.1 for a local cluster or one on this machine; for a
+    cluster elsewhere the one the user names in LEAPT_RAY_NODE_IP (the cluster must reach it)."""
+    if is_loopback(address):
+        return "127.0.0.1"
+    node_ip = os.environ.get(NODE_IP_ENV, "").strip()
+    if not node_ip:
+        raise UserError(f"--address {address} is a cluster on another machine; set {NODE_IP_ENV} to this "
+                        "machine's address on that cluster's network (the driver binds only to it; docs/SCALE.md)")
+    try:
+        ipaddress.ip_address(node_ip)
+    except ValueError:
+        raise UserError(f"{NODE_IP_ENV}={node_ip!r} is not an IP address; give this machine's address on the "
+                        "cluster's network, e.g. 10.0.0.5") from None
+    return node_ip
+
+
 def connect(ray: Any, address: str | None, cpus: int) -> bool:
     """Start a local loopback cluster of `cpus` CPUs (address None) or connect to the one at
     `address`; returns whether this call did (and so must shut it down). Already connected: no-op."""
@@ -227,14 +247,13 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
     env = {k: os.environ[k] for k in WORKER_ENV if k in os.environ}
     env.setdefault("MUJOCO_GL", "egl")
     common: dict[str, Any] = {"logging_level": logging.WARNING, "runtime_env": {"env_vars": env}}
+    node_ip = driver_address(address)
     try:
         if address is None:
             # "local": always a new cluster, never one that `ray start` left on this machine
-            ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=cpus, **common)
-        elif is_loopback(address):  # a cluster on this machine: the driver binds loopback too
-            ray.init(address=address, _node_ip_address="127.0.0.1", **common)
-        else:  # an existing cluster elsewhere (docs/SCALE.md): its own addresses decide
-            ray.init(address=address, **common)
+            ray.init(address="local", _node_ip_address=node_ip, include_dashboard=False, num_cpus=cpus, **common)
+        else:
+            ray.init(address=address, _node_ip_address=node_ip, **common)
     except (ConnectionError, RuntimeError, ValueError) as err:
         where = "a local Ray cluster" if address is None else f"the Ray cluster at --address {address}"
         raise UserError(f"cannot start or reach {where} ({str(err).splitlines()[0] if str(err) else type(err).__name__}); "

@@ -24,6 +24,9 @@ METHOD_RGB: dict[str, tuple[int, int, int]] = {
     "baseline_s": (49, 130, 189),
     "baseline_d": (158, 202, 225),
 }
+#: The `method` of result rows that measure the robot's behaviour (query policies), not a belief.
+ROBOT_ROWS = "robot"
+
 #: For anything else plotted side by side (policy conditions, methods not in the paper).
 PALETTE_RGB: tuple[tuple[int, int, int], ...] = ((117, 107, 177), (49, 163, 84), (222, 45, 38), (99, 99, 99))
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from study import names
 from study.errors import UserError
 
@@ -453,7 +455,6 @@ def _participant_groups(c: _Checker, raw: dict, study_seed: int, taken: set[str]
     parameters drawn per participant from ``distributions`` (``uniform = [low, high]``,
     ``normal = [mean, sd]`` clipped to the parameter's range, ``choice = [values]``), seeded by
     the study seed and the group's index so the same protocol always gives the same people."""
-    import numpy as np
 
     groups = c.get(raw, "participant_groups", "", list, required=False, default=[])
     out: list[ParticipantSpec] = []

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from study import names
 from study.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
 
 #: The population means the scripted participants are drawn around
@@ -345,7 +346,7 @@ def episode_measures(task_name: str, exchanges: list[tuple[str | None, str | Non
 
 # ---- a session's query design ----------------------------------------------------------------
 DESIGN_FIELDS = ("condition", "human_pose")  # extra results columns of a protocol with a query design
-ROBOT_ROW_METHOD = "robot"  # the `method` of rows that measure the robot's behaviour, not a belief
+ROBOT_ROW_METHOD = names.ROBOT_ROWS  # the `method` of rows that measure the robot's behaviour, not a belief
 
 
 def result_fields(protocol: Any, base: tuple[str, ...]) -> tuple[str, ...]:

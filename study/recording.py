@@ -152,8 +152,7 @@ class SessionRecording:
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
         # query_gains: the blueprint also shows an information-gain robot's gain per query
-        blueprint = _blueprint(self.methods, self.tasks, query_gains) if query_gains else \
-            default_blueprint(self.methods, self.tasks)
+        blueprint = _blueprint(self.methods, self.tasks, query_gains)
         self._query_docs: set[str] = set()
         self.stream = stream
         if stream:  # two sinks: the file and the live viewer
@@ -285,15 +284,15 @@ class SessionRecording:
     def _log_decision(self, task_name: str, episode: int, t: int, decision: Any) -> None:
         """The gain of every candidate query as a bar chart, and the choice as a dialogue line."""
         p, rec = f"/{task_name}", self.rec
-        names = list(decision.gains)
+        queries = list(decision.gains)
         if task_name not in self._query_docs:
-            rows = "\n".join(f"| {i} | {q} |" for i, q in enumerate(names))
+            rows = "\n".join(f"| {i} | {q} |" for i, q in enumerate(queries))
             rec.log(f"{p}/robot/queries", rr.TextDocument(f"| bar | query |\n| --- | --- |\n{rows}",
                                                           media_type="text/markdown"), static=True)
             self._query_docs.add(task_name)
-        rec.log(f"{p}/robot/query_gain", rr.BarChart(np.asarray([decision.gains[q] for q in names], np.float64),
-                                                     color=(230, 85, 13)))
-        weighed = ", ".join(f"{q} {decision.gains[q]:.2f}" for q in names)
+        rec.log(f"{p}/robot/query_gain", rr.BarChart(np.asarray([decision.gains[q] for q in queries], np.float64),
+                                                     color=names.rgb(names.ROBOT_ROWS)))
+        weighed = ", ".join(f"{q} {decision.gains[q]:.2f}" for q in queries)
         choice = f"asks {decision.query!r}" if decision.query != "none" else "asks nothing"
         rec.log(f"{p}/dialog", rr.TextLog(
             f"ep {episode} t {t}: robot's expected gains (nats) {weighed}; cost {decision.cost:.2f}, "
@@ -455,8 +454,8 @@ def _rows_of(chunks: Sequence) -> dict[str, list[tuple]]:
     rows: dict[str, list[tuple]] = {}
     for chunk in chunks:
         batch = chunk.to_record_batch()
-        names = [n for n in batch.schema.names if "RowId" not in n]
-        for row in batch.select(names).to_pylist():
+        columns = [n for n in batch.schema.names if "RowId" not in n]
+        for row in batch.select(columns).to_pylist():
             rows.setdefault(chunk.entity_path, []).append(tuple(sorted((k, repr(v)) for k, v in row.items() if v is not None)))
     return {k: sorted(v) for k, v in rows.items()}
 

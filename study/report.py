@@ -59,8 +59,7 @@ def _check_fields(obj: Any, spec: dict, path: Path, where: str) -> None:
         raise UserError(f"{path}: '{where or 'the top level'}' must be a JSON object.")
     for key, typ in spec.items():
         val = obj.get(key)
-        nullable = isinstance(typ, tuple) and type(None) in typ
-        if key not in obj or (val is None and not nullable) or not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
+        if key not in obj or not isinstance(val, typ) or (typ is int and isinstance(val, bool)):
             raise _field_error(path, where, key, f"a {getattr(typ, '__name__', typ)}"
                                + (" (missing)" if key not in obj else ""))
 
@@ -412,7 +411,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
 
 # --------------------------------------------------------------------------- query policies
 
-ROBOT_METHOD = "robot"  # study.query_policy.ROBOT_ROW_METHOD: rows of the robot's behaviour
+ROBOT_METHOD = names.ROBOT_ROWS  # rows of the robot's behaviour (study.query_policy)
 POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cannot see)"),
                    ("queries_asked", "queries asked"),
                    ("correct_action", "correct final action (share)"),
@@ -522,9 +521,9 @@ def query_policy_blocks(df: pd.DataFrame, session: dict[str, Any], methods: list
             blocks.append(Block("para", "No per-episode measures for this task."))
             continue
         cell = sub.pivot_table(index=["condition", "human_pose"], columns="measure", values="value", aggfunc="mean")
-        names = [m for m, _ in POLICY_MEASURES if m in cell.columns]
-        blocks.append(Block("table", headers=["Condition", "Human pose", *names],
-                            rows=[[c, str(pose), *(apa.num(float(cell.loc[(c, pose), m]), 2) for m in names)]
+        shown = [m for m, _ in POLICY_MEASURES if m in cell.columns]
+        blocks.append(Block("table", headers=["Condition", "Human pose", *shown],
+                            rows=[[c, str(pose), *(apa.num(float(cell.loc[(c, pose), m]), 2) for m in shown)]
                                   for c in conditions for pose in sorted(set(sub["human_pose"].astype(str)))
                                   if (c, pose) in cell.index]))
         results: dict[str, RMAnalysis] = {}

@@ -21,7 +21,7 @@ import signal
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -232,62 +232,60 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
     t_start, rerun_s, session_time = time.perf_counter(), 0.0, 0.0
     written = []
     for task_name in order:
-        task = make_task(task_name)
-        _OPEN_TASKS.append(task)  # closed by _run_guarded if this run fails or is stopped
-        models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
-        participant = make_participant(protocol, spec, task_name)
-        # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
-        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True,
-                               resample_streams=task.static_hidden_state)
-                 for m in protocol.methods}
-        # the query design (study.query_policy): policy conditions x episodes, the human's pose;
-        # without one: the task's scripted policy over the protocol's episodes, as always
-        design, fields = TaskDesign(protocol, task, lives, clf, job.checkpoints), result_fields(protocol, RESULT_FIELDS)
-        for plan in protocol.episode_plan(job.index, task_name):
-            episode, seed, policy = plan.episode, plan.seed, design.policy(plan)
-            study_seed = protocol.seed if job.seed is None else job.seed
-            for i, lb in enumerate(lives.values()):
-                lb.reset(seed=int(np.random.SeedSequence([study_seed, spec.seed, episode, i]).generate_state(1)[0]))
-            rows: list[dict] = []
-            for d in dialogue_steps(task, policy, participant, plan.prompt_episode, seed,
-                                    options=design.reset_options(plan)):
-                step = d.step
-                decision = design.track(d)
-                if d.query is not None:
-                    session_time += STEP_SECONDS + (d.response_time or 0.0)
-                dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message],
-                                       d.response_time) if d.query not in (None, "none") else None)
-                beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
-                                               human=task.human_stream_inputs(step))
-                for m in lives:
-                    for measure in MEASURES:
-                        rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
-                                     "method": m, "episode": episode, "step": step.t, "measure": measure,
-                                     "value": _fmt(values[m][measure]), **design.columns(plan)})
-                kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
-                t0 = time.perf_counter()
-                if rec is not None:
-                    rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
-                                 session_time=session_time, decision=decision)
-                rerun_s += time.perf_counter() - t0
-            rows += design.episode_rows(plan, {"study": protocol.study, "participant": spec.id, "task": task_name},
-                                        step, values, _fmt)
-            key = (task_name, episode)
-            as_text = [{f: str(r[f]) for f in fields} for r in rows]
-            if key in stored:
-                if stored[key] != as_text:
-                    raise UserError(f"{part_path}: {spec.id} {task_name} episode {episode} no longer reproduces "
-                                    "the rows written before the interruption (code or models changed); "
-                                    "start the study afresh with --fresh")
-            else:
-                stored[key] = as_text
-                written.append(key)
-                all_rows = [r for rs in stored.values() for r in rs]
-                atomic_write(part_path, rows_to_csv(all_rows, header=True, fields=fields))
-        if isinstance(participant, ReplayParticipant):
-            participant.assert_consumed(protocol.episodes_per_task)
-        task.close()
-        _OPEN_TASKS.remove(task)
+        # closed however the run ends: an EGL context left to the interpreter's exit raises there
+        with closing(make_task(task_name)) as task:
+            models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
+            participant = make_participant(protocol, spec, task_name)
+            # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
+            lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True,
+                                   resample_streams=task.static_hidden_state)
+                     for m in protocol.methods}
+            # the query design (study.query_policy): policy conditions x episodes, the human's pose;
+            # without one: the task's scripted policy over the protocol's episodes, as always
+            design, fields = TaskDesign(protocol, task, lives, clf, job.checkpoints), result_fields(protocol, RESULT_FIELDS)
+            for plan in protocol.episode_plan(job.index, task_name):
+                episode, seed, policy = plan.episode, plan.seed, design.policy(plan)
+                study_seed = protocol.seed if job.seed is None else job.seed
+                for i, lb in enumerate(lives.values()):
+                    lb.reset(seed=int(np.random.SeedSequence([study_seed, spec.seed, episode, i]).generate_state(1)[0]))
+                rows: list[dict] = []
+                for d in dialogue_steps(task, policy, participant, plan.prompt_episode, seed,
+                                        options=design.reset_options(plan)):
+                    step = d.step
+                    decision = design.track(d)
+                    if d.query is not None:
+                        session_time += STEP_SECONDS + (d.response_time or 0.0)
+                    dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message],
+                                           d.response_time) if d.query not in (None, "none") else None)
+                    beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
+                                                   human=task.human_stream_inputs(step))
+                    for m in lives:
+                        for measure in MEASURES:
+                            rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
+                                         "method": m, "episode": episode, "step": step.t, "measure": measure,
+                                         "value": _fmt(values[m][measure]), **design.columns(plan)})
+                    kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
+                    t0 = time.perf_counter()
+                    if rec is not None:
+                        rec.log_step(task_name, episode, step, scene_snapshot(task), beliefs, kls, dialog,
+                                     session_time=session_time, decision=decision)
+                    rerun_s += time.perf_counter() - t0
+                rows += design.episode_rows(plan, {"study": protocol.study, "participant": spec.id, "task": task_name},
+                                            step, values, _fmt)
+                key = (task_name, episode)
+                as_text = [{f: str(r[f]) for f in fields} for r in rows]
+                if key in stored:
+                    if stored[key] != as_text:
+                        raise UserError(f"{part_path}: {spec.id} {task_name} episode {episode} no longer reproduces "
+                                        "the rows written before the interruption (code or models changed); "
+                                        "start the study afresh with --fresh")
+                else:
+                    stored[key] = as_text
+                    written.append(key)
+                    all_rows = [r for rs in stored.values() for r in rs]
+                    atomic_write(part_path, rows_to_csv(all_rows, header=True, fields=fields))
+            if isinstance(participant, ReplayParticipant):
+                participant.assert_consumed(protocol.episodes_per_task)
     t0 = time.perf_counter()
     if rec is not None:
         rec.close()
@@ -300,7 +298,6 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
 
 
 _OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
-_OPEN_TASKS: list = []  # its simulators (an EGL context left to the interpreter's exit raises there)
 
 
 def _run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
@@ -317,11 +314,6 @@ def _run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
                 pass
             Path(path).unlink(missing_ok=True)
             _OPEN.pop(path, None)
-        while _OPEN_TASKS:
-            try:
-                _OPEN_TASKS.pop().close()
-            except Exception:  # noqa: BLE001 - the run is failing anyway; its own error is raised
-                pass
         if isinstance(err, KeyLogError):
             raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
         if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:

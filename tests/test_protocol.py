@@ -28,6 +28,30 @@ def test_episode_seeds_follow_the_keylog_convention():
 SMOKE = Path("protocols/smoke.toml").read_text()
 
 
+GROUP = """
+[[participant_groups]]
+count = 250
+id_prefix = "Q"
+seed_base = 10000
+params = { coarse_rate = 0.1 }
+distributions = { error_rate = { uniform = [0.0, 0.2] }, rt_median = { normal = [1.5, 0.5] }, rt_sigma = { choice = [0.2, 0.4] } }
+"""
+
+# [[participant_groups]] tables appended to the smoke protocol, each broken one way
+GROUP_CASES = [
+    (lambda g: g.replace("count = 250", "count = 0"), r"count\] must be"),
+    (lambda g: g.replace('id_prefix = "Q"', 'id_prefix = "../x"'), r"id_prefix\] '../x' does not start a usable id"),
+    (lambda g: g + g, r"participant_groups\[1\]\.id_prefix\] generates the id 'Q0001', which another participant has"),
+    (lambda g: g.replace("[0.0, 0.2]", "[0.3, 0.2]"), r"low 0.3 is above high 0.2"),
+    (lambda g: g.replace("[0.0, 0.2]", "[0.0, 1.5]"), r"error_rate\] must be a finite number within \[0, 1\]"),
+    (lambda g: g.replace("uniform = [0.0, 0.2]", "beta = [1, 2]"), r"error_rate\] must be one of"),
+    (lambda g: g.replace("rt_sigma =", "colour ="), r"distributions\.colour\] is not a known key"),
+    (lambda g: g.replace("{ coarse_rate = 0.1 }", "{ error_rate = 0.1 }"), r"error_rate\] is also fixed in params"),
+    (lambda g: g.replace("count = 250", 'count = 2\nkind = "keylog"'), r"kind\] a group generates scripted participants"),
+    (lambda g: g.replace("seed_base = 10000", "seed_base = 4294967290"), r"seed_base\] must be"),
+]
+
+
 def write(tmp_path, text):
     f = tmp_path / "bad.toml"
     f.write_text(text)
@@ -49,6 +73,7 @@ def write(tmp_path, text):
         (lambda s: s.replace("[study]", "[study\n"), r"not valid TOML"),
         (lambda s: s.replace('model_preset = "pilot"', 'model_preset = "huge"'), r"unknown preset 'huge'"),
         (lambda s: s.replace("error_rate = 0.2", 'error_rate = "often"'), r"params\.error_rate\] must be a number"),
+        *((lambda s, e=e: s + e(GROUP), key) for e, key in GROUP_CASES),
     ],
 )
 def test_malformed_protocols_name_file_and_key(tmp_path, edit, key):
@@ -63,14 +88,6 @@ def test_unreadable_file(tmp_path):
         load_protocol(tmp_path / "missing.toml")
 
 
-GROUP = """
-[[participant_groups]]
-count = 250
-id_prefix = "Q"
-seed_base = 10000
-params = { coarse_rate = 0.1 }
-distributions = { error_rate = { uniform = [0.0, 0.2] }, rt_median = { normal = [1.5, 0.5] }, rt_sigma = { choice = [0.2, 0.4] } }
-"""
 
 
 def test_participant_groups_generate_seeded_scripted_participants(tmp_path):
@@ -97,25 +114,6 @@ def test_a_protocol_may_list_only_groups(tmp_path):
     head = SMOKE.split("[[participants]]")[0]
     p = load_protocol(write(tmp_path, head + GROUP.replace("count = 250", "count = 3")))
     assert [s.id for s in p.participants] == ["Q0001", "Q0002", "Q0003"]
-
-
-@pytest.mark.parametrize("edit, key", [
-    (lambda g: g.replace("count = 250", "count = 0"), r"count\] must be"),
-    (lambda g: g.replace('id_prefix = "Q"', 'id_prefix = "../x"'), r"id_prefix\] '../x' does not start a usable id"),
-    (lambda g: g + g, r"participant_groups\[1\]\.id_prefix\] generates the id 'Q0001', which another participant has"),
-    (lambda g: g.replace("[0.0, 0.2]", "[0.3, 0.2]"), r"low 0.3 is above high 0.2"),
-    (lambda g: g.replace("[0.0, 0.2]", "[0.0, 1.5]"), r"error_rate\] must be a finite number within \[0, 1\]"),
-    (lambda g: g.replace("uniform = [0.0, 0.2]", "beta = [1, 2]"), r"error_rate\] must be one of"),
-    (lambda g: g.replace("rt_sigma =", "colour ="), r"distributions\.colour\] is not a known key"),
-    (lambda g: g.replace("{ coarse_rate = 0.1 }", "{ error_rate = 0.1 }"), r"error_rate\] is also fixed in params"),
-    (lambda g: g.replace("count = 250", 'count = 2\nkind = "keylog"'), r"kind\] a group generates scripted participants"),
-    (lambda g: g.replace("seed_base = 10000", "seed_base = 4294967290"), r"seed_base\] must be"),
-])
-def test_malformed_participant_groups_name_the_key(tmp_path, edit, key):
-    f = write(tmp_path, SMOKE + edit(GROUP))
-    with pytest.raises(UserError, match=key) as err:
-        load_protocol(f)
-    assert str(f) in str(err.value)
 
 
 def test_record_setting(tmp_path):

@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 from study.cli import main
-from study.executors import ray_installed
+from study.errors import UserError
+from study.executors import NODE_IP_ENV, driver_address, ray_installed
 from study.recording import verify_recording
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -248,3 +249,18 @@ def test_worker_gets_only_the_model_files_it_needs(ckpt, local, tmp_path):
         (copy / rel).write_bytes(data)
     assert check_models(load_protocol(SMOKE), copy) == check_models(load_protocol(SMOKE), ckpt)
     shutil.rmtree(copy)
+
+
+def test_a_driver_never_binds_an_address_nobody_chose(monkeypatch):
+    """Local or loopback clusters: the driver binds 127.0.0.1. A cluster elsewhere: only the
+    address given in LEAPT_RAY_NODE_IP, and without it one sentence (no Ray needed)."""
+    monkeypatch.delenv(NODE_IP_ENV, raising=False)
+    for address in (None, "127.0.0.1:6379", "localhost:6379", "auto", "ray://[::1]:10001"):
+        assert driver_address(address) == "127.0.0.1", address
+    with pytest.raises(UserError, match=f"set {NODE_IP_ENV} to this machine's address"):
+        driver_address("10.1.2.3:6379")
+    monkeypatch.setenv(NODE_IP_ENV, "host.example")
+    with pytest.raises(UserError, match="is not an IP address"):
+        driver_address("10.1.2.3:6379")
+    monkeypatch.setenv(NODE_IP_ENV, "10.1.2.4")
+    assert driver_address("10.1.2.3:6379") == "10.1.2.4"
