@@ -7,11 +7,42 @@ them back once, instead of once per camera.
 
 from __future__ import annotations
 
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import mujoco
 import numpy as np
 from mujoco import gl_context
 
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold Ctrl-C (SIGINT) and SIGTERM until the block ends, then deliver them.
+
+    An interrupt that lands inside `GLContext.free` after the EGL context is destroyed, or inside
+    `__init__` before the renderer owns it, leaves a context that its finalizer destroys again at
+    exit, which prints an EGL_BAD_CONTEXT traceback after a clean stop. Off the main thread
+    (where Python runs no signal handlers) the block runs as is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not None:  # None: a handler not set from Python; leave it
+            previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in caught:
+            signal.raise_signal(sig)  # now under the handler the block held it from
 
 
 class BatchRenderer:
@@ -20,10 +51,17 @@ class BatchRenderer:
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 2000) -> None:
         self.model = model
         self.width, self.height = width, height
-        self._gl = gl_context.GLContext(width, height)
-        self._gl.make_current()
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+        self._gl: gl_context.GLContext | None = None
+        self._ctx: mujoco.MjrContext | None = None
+        with signals_held():
+            self._gl = gl_context.GLContext(width, height)
+            try:
+                self._gl.make_current()
+                self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+            except BaseException:
+                self.close()
+                raise
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
@@ -78,8 +116,13 @@ class BatchRenderer:
         return out
 
     def close(self) -> None:
-        if self._ctx is not None:
+        """Free the GL resources (idempotent); an interrupt during it is delivered afterwards."""
+        with signals_held():
+            if self._gl is None:
+                return
             self._gl.make_current()
-            self._ctx.free()
+            if self._ctx is not None:
+                self._ctx.free()
+                self._ctx = None
             self._gl.free()
-            self._ctx = None
+            self._gl = None
