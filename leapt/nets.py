@@ -8,12 +8,25 @@ channels_last (faster with bf16 autocast on this CPU).
 from __future__ import annotations
 
 import math
+import os
 
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
 from leapt.spec import ModalitySpec
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bf16 natively (AMX tiles or AVX512-BF16). Where it does, bf16
+    autocast made training steps 1.5x faster; where it does not, autocast is emulated and a
+    Table-Assembly training step ran 3.4x slower than fp32 (2.7 vs 0.8 s, bench/train_step.py).
+    ``LEAPT_BF16=1`` or ``0`` decides instead."""
+    forced = os.environ.get("LEAPT_BF16", "").strip()
+    if forced in ("0", "1"):
+        return forced == "1"
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
 
 
 def mlp(in_dim: int, out_dim: int, hidden: int, layers: int = 2) -> nn.Sequential:

@@ -28,6 +28,7 @@ import leapt
 from leapt.data import EpisodeBatches, check_specs, roles_read, to_batch
 from leapt.dataset_io import Dataset
 from leapt.models import METHODS, ModelConfig, build_model
+from leapt.nets import native_bf16
 from leapt.perspective import PerspectiveModel
 from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
@@ -231,8 +232,11 @@ def train(
 
     data_sum = ds.manifest.get("checksum") or arrays_checksum(ds.arrays)
     epochs = preset.epochs if epochs is None else epochs
+    # the preset's bf16 only where the CPU computes it natively (emulated it was 3.4x slower);
+    # the run's settings record what was used, so a held-out re-check computes the same way
+    settings = {**_run_settings(preset), "bf16": preset.bf16 and native_bf16()}
     meta = {
-        "task": task, "method": method, "config": cfg.to_dict(), "preset": _run_settings(preset), "seed": seed,
+        "task": task, "method": method, "config": cfg.to_dict(), "preset": settings, "seed": seed,
         "specs": [s.to_dict() for s in ds.specs], "dataset_checksum": data_sum, "epochs": epochs,
         "train_episodes": [int(i) for i in train_idx], "val_episodes": [int(i) for i in val_idx],
     }
@@ -263,7 +267,7 @@ def train(
     step = start * len(batches)
     for epoch in range(start, epochs):
         for batch in batches.epoch():
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=preset.bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=settings["bf16"]):
                 loss, m = module.loss(batch)
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"{task}/{method}: loss became {float(loss.detach())} at step {step}; lower the learning rate")
@@ -276,7 +280,7 @@ def train(
             bar.set_postfix(_metrics_str(m), refresh=False)
         last = epoch + 1 == epochs
         if (epoch + 1) % preset.ckpt_every == 0 or last:
-            val = evaluate(module, ds, val_idx, preset.batch_size, preset.bf16)
+            val = evaluate(module, ds, val_idx, preset.batch_size, settings["bf16"])
             history.append({"epoch": epoch + 1, "step": step, "wall_s": time.perf_counter() - wall0, "train": m, "val": val})
             extra = {"epoch": epoch + 1, "step": step, "finished": last, "history": history,
                      "torch_rng": torch.get_rng_state(), "batch_rng": batches.rng.bit_generator.state}

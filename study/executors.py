@@ -126,6 +126,7 @@ class RayJob:
     stream: str | None  # gRPC URL of a Rerun viewer the worker streams to, besides the .rrd bytes
     keylogs: dict[str, bytes]  # task -> key-log bytes (keylog participants)
     stored_part: bytes | None  # rows an interrupted earlier run wrote (parts/<id>.csv), to reproduce
+    bf16: bool | None = None  # bf16 autocast in the live beliefs, as the driver decided (session.json)
 
 
 # ---- the worker side ---------------------------------------------------------------------------
@@ -198,7 +199,7 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
         if job.stored_part is not None:
             (out / "parts" / f"{spec.id}.csv").write_bytes(job.stored_part)
         summary = session._run_guarded(session.Job(str(protocol.path), str(out), job.index, str(models),
-                                                   job.seed, job.stream), protocol=protocol)
+                                                   job.seed, job.stream, job.bf16), protocol=protocol)
         rrd = out / f"{spec.id}.rrd"
         recording = rrd.read_bytes() if protocol.record != "none" else None
         return {"summary": summary, "part": (out / "parts" / f"{spec.id}.csv").read_bytes(),
@@ -305,9 +306,10 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
 
 
 def run_on_ray(protocol: Protocol, out: Path, jobs: int, seed: int | None, checkpoints: str,
-               stream: str | None, address: str | None, bar: Any) -> list[dict]:
+               stream: str | None, address: str | None, bar: Any, bf16: bool | None = None) -> list[dict]:
     """Run every unfinished participant as a Ray task; write each one's files as it finishes and
-    count it on `bar`. Returns the summaries (finished ones from an earlier run as skipped)."""
+    count it on `bar`. Returns the summaries (finished ones from an earlier run as skipped).
+    `bf16`: the session's autocast decision (`session.prepare`), the same on every worker."""
     ray = import_ray(address)
     started = connect(ray, address, jobs)
     pending: dict[Any, str] = {}
@@ -324,7 +326,7 @@ def run_on_ray(protocol: Protocol, out: Path, jobs: int, seed: int | None, check
                 continue
             part = out / "parts" / f"{spec.id}.csv"
             job = RayJob(i, spec.id, seed, stream, {t: Path(p).read_bytes() for t, p in spec.keylogs.items()},
-                         part.read_bytes() if part.exists() else None)
+                         part.read_bytes() if part.exists() else None, bf16)
             pending[task.remote(job, [shared], digest)] = spec.id
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)

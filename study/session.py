@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from leapt.nets import native_bf16
 from participants.base import Participant
 from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
@@ -149,6 +150,7 @@ class Job:
     checkpoints: str = "models/pilot"  # the models folder (shipped format or a raw checkpoints/ folder)
     seed: int | None = None  # overrides the protocol's study.seed (model sampling seeds)
     stream: str | None = None  # gRPC URL of a Rerun viewer to stream to, besides the .rrd file
+    bf16: bool | None = None  # bf16 autocast in the live beliefs; None: where this CPU has it natively
 
 
 _RESOURCES: dict[tuple, tuple] = {}  # per worker process: (task, methods, checkpoints) -> loaded
@@ -236,8 +238,10 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
         with closing(make_task(task_name)) as task:
             models, clf = _task_resources(task, tuple(protocol.methods), job.checkpoints)
             participant = make_participant(protocol, spec, task_name)
-            # bf16 autocast: 1.5x faster live steps on this CPU; deterministic on one thread.
-            lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=True,
+            # bf16 autocast where the CPU has it natively (1.5x faster live steps with AMX, slower
+            # emulated); deterministic on one thread either way, and named in session.json
+            bf16 = native_bf16() if job.bf16 is None else job.bf16
+            lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=bf16,
                                    resample_streams=task.static_hidden_state)
                      for m in protocol.methods}
             # the query design (study.query_policy): policy conditions x episodes, the human's pose;
@@ -436,6 +440,7 @@ def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
                           "recording": None if protocol.record == "none" else f"{s.id}.rrd"}
                          for i, s in enumerate(protocol.participants)],
         "record": protocol.record,
+        "autocast": "bf16" if native_bf16() else "fp32",  # the live beliefs' arithmetic (leapt.nets.native_bf16)
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         **manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
     }
@@ -463,9 +468,11 @@ def check_models(protocol: Protocol, models: Path) -> dict:
     return checksums
 
 
-def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> None:
+def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> bool:
     """Check the models (before touching the output folder), then the folder, and write the
-    session manifest. Nothing is trained here."""
+    session manifest. Nothing is trained here. Returns whether the live beliefs autocast to bf16:
+    as this CPU allows for a new session, as session.json says for a resumed one (so that it
+    reproduces the rows it already wrote)."""
     checksums = check_models(protocol, checkpoints)
     manifest_path = out / "session.json"
     old = check_out_folder(protocol, out, fresh)
@@ -474,7 +481,10 @@ def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Pat
     out.mkdir(parents=True, exist_ok=True)
     (out / "session.json.tmp").unlink(missing_ok=True)
     if old is None or fresh:
-        atomic_write(manifest_path, json.dumps(_manifest(protocol, out, checksums), indent=2) + "\n")
+        manifest = _manifest(protocol, out, checksums)
+        atomic_write(manifest_path, json.dumps(manifest, indent=2) + "\n")
+        return manifest["autocast"] == "bf16"
+    return old.get("autocast", "bf16") == "bf16"  # sessions before the field always autocast
 
 
 def assemble_results(protocol: Protocol, out: Path) -> Path:
@@ -516,8 +526,9 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
 
     from tqdm import tqdm
 
-    prepare(protocol, out, fresh, Path(checkpoints))
-    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream) for i in range(len(protocol.participants))]
+    bf16 = prepare(protocol, out, fresh, Path(checkpoints))
+    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream, bf16)
+                for i in range(len(protocol.participants))]
     t0 = time.perf_counter()
     summaries = []
     try:
@@ -526,7 +537,7 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
             if executor == "ray":
                 from study.executors import run_on_ray
 
-                summaries = run_on_ray(protocol, out, jobs, seed, str(checkpoints), stream, address, bar)
+                summaries = run_on_ray(protocol, out, jobs, seed, str(checkpoints), stream, address, bar, bf16)
             elif jobs <= 1:
                 for job in job_list:
                     summaries.append(_run_guarded(job))

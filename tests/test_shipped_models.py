@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from leapt.models.base import ModelConfig, config_read
 from leapt.presets import model_config
 from leapt.train import evaluate, read_checkpoint
 from study import shipped
@@ -173,6 +175,35 @@ def test_changed_model_config_makes_them_stale_naming_make_models(env, monkeypat
     assert f"leapt-study train --preset pilot --task {TASK}" in msg
 
 
+def test_a_leapt_only_setting_leaves_the_baselines_and_d_chi_current(env, monkeypatch):
+    import leapt.presets
+
+    real = leapt.presets.model_config
+    monkeypatch.setattr(leapt.presets, "model_config",
+                        lambda task: replace(real(task), entropy_bonus=real(task).entropy_bonus + 1.0))
+    for name in ("baseline_s", "baseline_d", "perspective"):
+        shipped.load_world(env["models"], TASK, name, _specs())
+    with pytest.raises(shipped.ShippedModelError, match=r"stale.*\['entropy_bonus'\]"):
+        shipped.load_world(env["models"], TASK, "leapt_gru", _specs())
+
+
+def test_a_setting_added_since_the_export_reads_as_its_default(env, tmp_path):
+    assert model_config(TASK).prior_feat == ModelConfig().prior_feat  # the code's value is the default
+    sidecar, tensors = shipped.read_model(env["models"], TASK, "leapt_gru")
+    sidecar = {k: v for k, v in sidecar.items() if k not in ("format", "task", "name", "weights")}
+    for value, current in ((None, True), (not ModelConfig().prior_feat, False)):
+        config = {k: v for k, v in sidecar["config"].items() if k != "prior_feat"}  # as exported before the field
+        if value is not None:
+            config["prior_feat"] = value
+        folder = tmp_path / str(value)
+        shipped.write_model(folder, TASK, "leapt_gru", tensors, {**sidecar, "config": config})
+        if current:
+            shipped.load_world(folder, TASK, "leapt_gru", _specs())
+        else:
+            with pytest.raises(shipped.ShippedModelError, match=r"stale.*\['prior_feat'\]"):
+                shipped.load_world(folder, TASK, "leapt_gru", _specs())
+
+
 def test_changed_architecture_makes_them_stale(env, monkeypatch):
     import leapt.train
 
@@ -279,7 +310,7 @@ def test_shipped_models_are_current_for_this_code(task):
     specs = _specs(task)
     for name in shipped.WORLD_NAMES:
         side = json.loads(shipped.sidecar_path(PILOT, task, name).read_text())
-        assert side["config"] == model_config(task).to_dict(), \
+        assert config_read(name, side["config"]) == config_read(name, model_config(task).to_dict()), \
             f"{task}/{name}: sidecar config != model_config({task!r}); the shipped models are stale, run `make models`"
         try:
             shipped.load_world(PILOT, task, name, specs, preset="pilot")

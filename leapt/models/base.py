@@ -45,6 +45,7 @@ class ModelConfig:
     y_detach_s: bool = True  #: LEAPT: decode y from [stop-grad(s), h] (else s memorised y and h collapsed)
     prior_prev_h: bool = False  #: feed h_{t-1} to p(h_t | ...) (tasks whose hidden state moves with actions)
     h_prev_dropout: float = 0.5  #: dropout on h_{t-1} in the h prior when it is fed
+    prior_feat: bool = False  #: LEAPT: the h prior also reads the inference network's output (the ego history)
     y_drop: float = 0.5  #: Baseline-S: probability that an episode's y inputs are zeroed
 
     def to_dict(self) -> dict:
@@ -62,6 +63,30 @@ class ModelConfig:
         if "channels" in d:
             d["channels"] = tuple(d["channels"])
         return ModelConfig(**d)
+
+
+#: Settings that only LEAPT's h part reads, and one only Baseline-S reads: a change to them
+#: leaves the other methods' trained models (and d_chi) current.
+LEAPT_ONLY = ("h_groups", "h_classes", "unimix", "h_kl_dyn", "h_kl_rep", "h_rep_free", "entropy_bonus",
+              "confidence_bonus", "y_detach_s", "prior_prev_h", "h_prev_dropout", "prior_feat")
+BASELINE_S_ONLY = ("y_drop",)
+
+
+def config_read(method: str, d: dict) -> dict:
+    """The settings of config dict ``d`` that ``method`` (a world model or ``perspective``) reads,
+    with fields added since ``d`` was written filled in at their defaults (a model made before a
+    field existed was built as its default says). A dict that is not a config comes back as is,
+    for the caller to report as different."""
+    try:
+        full = ModelConfig.from_dict(d).to_dict()
+    except (TypeError, ValueError):
+        return d
+    skip = set()
+    if not method.startswith("leapt_"):
+        skip.update(LEAPT_ONLY)
+    if method != "baseline_s":
+        skip.update(BASELINE_S_ONLY)
+    return {k: v for k, v in full.items() if k not in skip}
 
 
 def flat_dim(specs: list[ModalitySpec]) -> int:

@@ -42,7 +42,8 @@ class LeaptModel(WorldModel):
         self.y_encoder = MultiEncoder(self.complete_specs, c.channels, c.embed, c.hidden)
         self.post_h = mlp(c.embed, self.h_dim, c.hidden, 1)
         self.prior_s = mlp(c.s_dim + self.h_dim + self.act_dim, 2 * c.s_dim, c.hidden, 2)
-        prior_h_in = 2 * c.s_dim + self.act_dim + 2 * self.msg_dim + 1 + (self.h_dim if c.prior_prev_h else 0)
+        prior_h_in = (2 * c.s_dim + self.act_dim + 2 * self.msg_dim + 1 + (self.h_dim if c.prior_prev_h else 0)
+                      + (self.inference.out_dim if c.prior_feat else 0))
         self.prior_h = mlp(prior_h_in, self.h_dim, c.hidden, 2)
         self.x_dec = self._make_decoders(self.ego_targets, c.s_dim)
         self.y_dec = self._make_decoders(self.complete_specs, c.s_dim + self.h_dim)
@@ -50,11 +51,14 @@ class LeaptModel(WorldModel):
     def _cat(self, logits: Tensor) -> OneHotCategorical:
         return OneHotCategorical.from_logits(logits, self.cfg.h_groups, self.cfg.unimix)
 
-    def h_prior(self, s: Tensor, s_prev: Tensor, h_prev: Tensor, act: Tensor, msg: Tensor, msg_or: Tensor, first: Tensor) -> OneHotCategorical:
-        """p(h_t | s_t, s_{t-1}, a_{t-1}, m_t, OR m_1:t [, h_{t-1}]); all ``[..., D]``."""
+    def h_prior(self, s: Tensor, s_prev: Tensor, h_prev: Tensor, act: Tensor, msg: Tensor, msg_or: Tensor, first: Tensor,
+                feat: Tensor) -> OneHotCategorical:
+        """p(h_t | s_t, s_{t-1}, a_{t-1}, m_t, OR m_1:t [, h_{t-1}] [, v(x_1:t)]); all ``[..., D]``."""
         parts = [s, s_prev, act, msg, msg_or, first]
         if self.cfg.prior_prev_h:
             parts.append(h_prev)
+        if self.cfg.prior_feat:
+            parts.append(feat)
         return self._cat(self.prior_h(torch.cat(parts, -1)))
 
     def loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
@@ -82,7 +86,7 @@ class LeaptModel(WorldModel):
         if c.prior_prev_h and self.training and c.h_prev_dropout > 0:  # stops the prior from copying h_{t-1}
             keep = (torch.rand(B, T, 1) >= c.h_prev_dropout).float()
             h_in = h_prev * keep
-        p_h = self.h_prior(s, s_prev, h_in, act, msg, msg_or, first)
+        p_h = self.h_prior(s, s_prev, h_in, act, msg, msg_or, first, feat)
         kl_h, raw_h = balanced_kl(q_h, p_h, c.h_kl_dyn, c.h_kl_rep, 0.0, c.h_rep_free)
 
         rec_x = self._recon(self.x_dec, self.ego_targets, s, batch)
@@ -113,7 +117,7 @@ class LeaptModel(WorldModel):
             s_prev, h_prev, first = torch.zeros_like(s), torch.zeros(n, self.h_dim), torch.ones(n, 1)
         else:
             s_prev, h_prev, first = prev["s"], prev["h"], torch.zeros(n, 1)
-        p_h = self.h_prior(s, s_prev, h_prev, ctx["act"], ctx["msg"], ctx["msg_or"], first)
+        p_h = self.h_prior(s, s_prev, h_prev, ctx["act"], ctx["msg"], ctx["msg_or"], first, feat)
         h = p_h.sample_gumbel(self.fixed_noise(ctx, "h", lambda: OneHotCategorical.gumbel_noise(tuple(p_h.probs.shape))))
         return {"s": s, "h": h}
 
