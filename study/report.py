@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats as sps  # noqa: E402
 
-from study import apa, names  # noqa: E402
+from study import answers, apa, names  # noqa: E402
 from study.errors import UserError  # noqa: E402
 from study.outputs import atomic_write, check_output_dir  # noqa: E402
 from study.stats import RMAnalysis, analyze  # noqa: E402
@@ -370,6 +370,17 @@ def _task_blocks(df: pd.DataFrame, res: RMAnalysis, task: str, methods: list[str
     return blocks
 
 
+def _answer_blocks(df: pd.DataFrame, task: str, methods: list[str], dv_name: str) -> list[Block]:
+    """The DV by the participant's answer (study.answers); none for results without the dialogue."""
+    if not answers.has_dialogue(df):
+        return []
+    return [Block("heading", "By the participant's answer", level=3),
+            Block("para", f"Mean {dv_name} per step, by what the participant had just answered "
+                  "(descriptive; steps are not independent)."),
+            Block("table", headers=["Step", "Steps", *(DISPLAY.get(m, m) for m in methods)],
+                  rows=answers.by_answer(df, task, dv_name, methods))]
+
+
 def _verdict(res: RMAnalysis) -> str:
     """A short sphericity verdict for the summary table."""
     s = res.sphericity
@@ -405,6 +416,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
             blocks += [Block("heading", DISPLAY.get(task, task)), Block("para", f"Not analysed: {res}")]
         else:
             blocks += _task_blocks(df, res, task, methods, session["dv"])
+        blocks += _answer_blocks(df, task, methods, session["dv"])
     blocks += query_policy_blocks(df, session, methods, source, padjust)
     return f"{TITLE}: {session['study']}", blocks
 

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,10 @@ from study.errors import Stopped, UserError
 from study.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
 
 RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
+#: per step, what the robot asked and the participant answered (empty where it asked nothing):
+#: the answer given, the one a Bayes-rational participant in that seat would give, and the
+#: response time in seconds, so that the report can relate a KL to a wrong or coarse answer
+DIALOGUE_FIELDS = ("query", "answer", "honest_answer", "response_time")
 MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
 STEP_SECONDS = 1.0  # simulated time the robot takes per step, on top of the participant's answer
 
@@ -137,6 +142,14 @@ def read_part(path: Path) -> dict[tuple[str, int], list[dict]]:
 
 def _fmt(v: float) -> str:
     return repr(round(float(v), 10))
+
+
+def dialogue_columns(d: Any) -> dict[str, str]:
+    """The DIALOGUE_FIELDS of one `study.dialogue.DialogueStep` (all empty where nothing was asked)."""
+    if d.query in (None, "none"):
+        return dict.fromkeys(DIALOGUE_FIELDS, "")
+    return {"query": d.query, "answer": d.step.message, "honest_answer": d.honest_answer or "",
+            "response_time": "" if d.response_time is None else _fmt(d.response_time)}
 
 
 # ---- one participant ---------------------------------------------------------------------------
@@ -246,7 +259,8 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
                      for m in protocol.methods}
             # the query design (study.query_policy): policy conditions x episodes, the human's pose;
             # without one: the task's scripted policy over the protocol's episodes, as always
-            design, fields = TaskDesign(protocol, task, lives, clf, job.checkpoints), result_fields(protocol, RESULT_FIELDS)
+            design = TaskDesign(protocol, task, lives, clf, job.checkpoints)
+            fields = result_fields(protocol, RESULT_FIELDS + DIALOGUE_FIELDS)
             for plan in protocol.episode_plan(job.index, task_name):
                 episode, seed, policy = plan.episode, plan.seed, design.policy(plan)
                 study_seed = protocol.seed if job.seed is None else job.seed
@@ -263,11 +277,12 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
                                            d.response_time) if d.query not in (None, "none") else None)
                     beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
                                                    human=task.human_stream_inputs(step))
+                    talk = dialogue_columns(d)
                     for m in lives:
                         for measure in MEASURES:
                             rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
                                          "method": m, "episode": episode, "step": step.t, "measure": measure,
-                                         "value": _fmt(values[m][measure]), **design.columns(plan)})
+                                         "value": _fmt(values[m][measure]), **talk, **design.columns(plan)})
                     kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in ("robot_belief", "human_belief")}
                     t0 = time.perf_counter()
                     if rec is not None:
@@ -277,7 +292,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
                 rows += design.episode_rows(plan, {"study": protocol.study, "participant": spec.id, "task": task_name},
                                             step, values, _fmt)
                 key = (task_name, episode)
-                as_text = [{f: str(r[f]) for f in fields} for r in rows]
+                as_text = [{f: str(r.get(f, "")) for f in fields} for r in rows]  # episode rows: no dialogue
                 if key in stored:
                     if stored[key] != as_text:
                         raise UserError(f"{part_path}: {spec.id} {task_name} episode {episode} no longer reproduces "

@@ -25,11 +25,12 @@ def ds():
 
 
 def _all_configs():
-    return [SMALL, ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_prev_h": True})]
+    return [SMALL, ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_prev_h": True}),
+            ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_feat": True})]
 
 
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("cfg_i", [0, 1])
+@pytest.mark.parametrize("cfg_i", [0, 1, 2])
 def test_every_parameter_gets_a_gradient(ds, method, cfg_i):
     cfg = _all_configs()[cfg_i]
     model = build_model(method, ds.specs, cfg).train()
@@ -277,3 +278,17 @@ def test_live_belief_passes_the_scene_state_to_d_chi(ds):
     assert not torch.equal(views[0], views[1])
     with pytest.raises(KeyError, match="scene inputs"):
         LiveBelief(model, pt, n=3, seed=0).observe({k: v for k, v in step.items() if k != "table_pos"})
+
+
+@pytest.mark.parametrize("prior_feat", [False, True])
+def test_the_h_prior_reads_the_ego_history_only_when_asked(ds, prior_feat):
+    """With `prior_feat` p(h_t | ...) also reads v(x_1:t); without it, only s, a, m (and h_{t-1})."""
+    cfg = ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_feat": prior_feat})
+    model = build_model("leapt_gru", ds.specs, cfg).eval()
+    n, s = 3, torch.randn(3, cfg.s_dim)
+    args = (s, torch.zeros_like(s), torch.zeros(n, model.h_dim), torch.zeros(n, model.act_dim),
+            torch.zeros(n, model.msg_dim), torch.zeros(n, model.msg_dim), torch.ones(n, 1))
+    feat = torch.randn(n, model.inference.out_dim)
+    a = model.h_prior(*args, feat).probs
+    b = model.h_prior(*args, feat + 1.0).probs
+    assert torch.allclose(a, b) is not prior_feat

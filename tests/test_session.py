@@ -122,3 +122,40 @@ def test_record_setting_keeps_the_results_and_drops_what_it_says(finished, ckpt,
         assert len(entities["/fetch_tool/methods/leapt_gru/robot_belief"]) == 5
         assert len(entities["/table_assembly/metrics/kl/human_belief/baseline_d"]) == 10
         assert path.stat().st_size < 0.75 * (finished / f"{pid}.rrd").stat().st_size
+
+
+def test_each_step_carries_its_dialogue(finished):
+    """query, answer, honest_answer and response_time: one exchange per step, the same on every
+    row of that step, empty where the robot asked nothing; a participant without noise always
+    answers honestly, the noisy one (error_rate 0.2, coarse_rate 0.3) not always."""
+    from study.session import DIALOGUE_FIELDS, RESULT_FIELDS
+
+    df = pd.read_csv(finished / "results.csv", keep_default_na=False, dtype=str)
+    assert tuple(df.columns) == RESULT_FIELDS + DIALOGUE_FIELDS
+    per_step = df.groupby(["participant", "task", "episode", "step"])[list(DIALOGUE_FIELDS)].nunique()
+    assert (per_step == 1).all().all()
+    steps = df.drop_duplicates(["participant", "task", "episode", "step"])
+    asked = steps[steps["query"] != ""]
+    assert (steps[steps["step"] == "0"]["query"] == "").all()
+    assert ((steps["query"] == "") == (steps["answer"] == "")).all() and len(asked) > 0
+    assert (asked["honest_answer"] != "").all() and (asked["response_time"].astype(float) > 0).all()
+    honest = asked["answer"] == asked["honest_answer"]
+    assert honest[asked.participant == "S01"].all()
+    assert not honest[asked.participant == "S02"].all()
+
+
+def test_the_report_breaks_the_dv_down_by_answer(finished):
+    """The report's by-answer table counts the steps of each kind as results.csv has them."""
+    from study.answers import answer_kind, by_answer
+
+    df = pd.read_csv(finished / "results.csv", keep_default_na=False, dtype={"value": float})
+    methods = ["leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"]
+    for task in ("fetch_tool", "table_assembly"):
+        rows = by_answer(df, task, "human_belief_kl", methods)
+        steps = df[(df.task == task)].drop_duplicates(["participant", "episode", "step"])
+        counts = answer_kind(steps).value_counts()
+        assert {int(r[1]) for r in rows} == set(counts.to_numpy().tolist())
+        sub = df[(df.task == task) & (df.measure == "human_belief_kl") & (df.method == "leapt_gru")]
+        none = sub[sub["query"] == ""].value.mean()
+        assert float(next(r for r in rows if r[0] == "nothing asked")[3]) == pytest.approx(none, abs=5e-4)
+    assert "By the participant's answer" in (finished / "report.md").read_text()
