@@ -89,6 +89,11 @@ def friedman_line(res: RMAnalysis) -> str:
     return f"χ²F({f.df}) = {num(f.chi2)}, {p_value(f.p)}, Kendall's W = {bounded(f.kendall_w)}"
 
 
+def lines(res: RMAnalysis) -> dict[str, str]:
+    """The APA sentences of a result, under the JSON output's `apa` keys (docs/STATS.md)."""
+    return {"omnibus": omnibus_line(res), "sphericity": sphericity_line(res), "friedman": friedman_line(res)}
+
+
 def display(label: str, names: dict[str, str] | None = None) -> str:
     """The display name of a condition label."""
     return (names or CONDITION_NAMES).get(label, label)

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from study.outputs import atomic_write
 from study.tasks import TASK_NAMES, Task, make_task
 
 VIEWS = ("world", "ego")
@@ -205,9 +206,11 @@ class Classifier:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
+        buf = io.BytesIO()
         torch.save({"format": FORMAT_VERSION, "task": self.task, "view": self.view, "classes": self.classes,
                     "accuracy": self.accuracy, "n_train": self.n_train, "n_test": self.n_test, "seed": self.seed,
-                    "state_dict": state, "checksum": state_checksum(state)}, path)
+                    "state_dict": state, "checksum": state_checksum(state)}, buf)
+        atomic_write(path, buf.getvalue())  # a kill mid-save leaves the old checkpoint, never half
         return path
 
     @classmethod

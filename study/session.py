@@ -542,12 +542,17 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
     from tqdm import tqdm
 
     bf16 = prepare(protocol, out, fresh, Path(checkpoints))
+    # who is finished is decided here, before any worker starts: a rerun of a finished study
+    # spawns nothing (each spawned worker costs seconds of imports before it can say "skipped")
+    finished = [(out / "parts" / f"{s.id}.done").exists() for s in protocol.participants]
     job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream, bf16)
-                for i in range(len(protocol.participants))]
+                for i, done in enumerate(finished) if not done]
     t0 = time.perf_counter()
-    summaries = []
+    summaries = [{"participant": s.id, "skipped": True} for s, done in zip(protocol.participants, finished, strict=True)
+                 if done and executor != "ray"]  # the Ray driver reports its own skips
     try:
-        with tqdm(total=len(job_list), desc=f"{protocol.study}: participants", unit="participant") as bar:
+        with tqdm(total=len(protocol.participants), initial=len(summaries),
+                  desc=f"{protocol.study}: participants", unit="participant") as bar:
             # (closed on errors too, so that a message starts on its own line)
             if executor == "ray":
                 from study.executors import run_on_ray
@@ -557,10 +562,10 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
                 for job in job_list:
                     summaries.append(_run_guarded(job))
                     bar.update(1)
-            else:
+            elif job_list:
                 # spawn, not fork: each worker opens its own EGL context and torch state. A Pool, not
                 # an executor: on Ctrl-C, SIGTERM or an error, leaving the block terminates the workers.
-                with get_context("spawn").Pool(processes=jobs, initializer=_worker_init) as pool:
+                with get_context("spawn").Pool(processes=min(jobs, len(job_list)), initializer=_worker_init) as pool:
                     for summary in pool.imap(_run_guarded, job_list):
                         summaries.append(summary)
                         bar.update(1)

@@ -198,9 +198,8 @@ class RMAnalysis:
         return self.anova.p
 
     def to_dict(self) -> dict[str, Any]:
-        """Every figure under the stable keys documented in docs/STATS.md."""
-        from study import apa
-
+        """Every figure under the stable keys documented in docs/STATS.md (the APA sentences
+        are presentation: `study.apa.lines` adds them where a command prints JSON)."""
         prep = self.prepared
         df1, df2 = self.reported_df
         return {
@@ -245,11 +244,6 @@ class RMAnalysis:
                     "alpha": self.alpha,
                     "comparisons": [asdict(c) for c in self.friedman.posthoc],
                 },
-            },
-            "apa": {
-                "omnibus": apa.omnibus_line(self),
-                "sphericity": apa.sphericity_line(self),
-                "friedman": apa.friedman_line(self),
             },
         }
 

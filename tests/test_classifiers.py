@@ -70,6 +70,26 @@ def test_save_load_roundtrip_and_checksum(fetch_world, tmp_path):
         C.Classifier.load(path)
 
 
+def test_a_save_that_fails_leaves_the_old_checkpoint_whole(fetch_world, tmp_path, monkeypatch):
+    import errno
+    import os
+
+    from study import outputs
+    from study.errors import UserError
+
+    path = fetch_world.save(tmp_path / "fetch_tool_world.pt")
+    before = path.read_bytes()
+
+    def full_disk(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device", str(dst))
+
+    monkeypatch.setattr(outputs.os, "replace", full_disk)
+    with pytest.raises(UserError, match="fetch_tool_world.pt"):
+        fetch_world.save(path)
+    monkeypatch.setattr(outputs.os, "replace", os.replace)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
 def test_load_or_train_uses_intact_checkpoint_and_retrains_corrupt_one(fetch_world, tmp_path, monkeypatch):
     fetch_world.save(C.checkpoint_path("fetch_tool", "world", tmp_path))
     monkeypatch.setattr(C, "train_classifier", lambda *a, **k: pytest.fail("retrained an intact checkpoint"))

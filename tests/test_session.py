@@ -54,9 +54,16 @@ def test_every_entity_of_the_layout_is_there_for_every_step(finished):
             assert all(c == steps for c in counts.values()), counts
 
 
-def test_rerun_of_a_finished_study_skips_everything(finished, ckpt):
+def test_rerun_of_a_finished_study_skips_everything(finished, ckpt, monkeypatch):
+    import multiprocessing
+
+    def no_workers(*args, **kwargs):
+        raise AssertionError("a rerun of a finished study started a worker pool")
+
+    monkeypatch.setattr(multiprocessing, "get_context", no_workers)  # decided in the parent
     before = (finished / "results.csv").read_bytes()
-    assert main(["run", str(SMOKE), "--out", str(finished), "--checkpoints", str(ckpt), "--no-report"]) == 0
+    assert main(["run", str(SMOKE), "--out", str(finished), "--checkpoints", str(ckpt), "--no-report",
+                 "--jobs", "2"]) == 0
     assert (finished / "results.csv").read_bytes() == before
 
 

@@ -160,6 +160,15 @@ def test_every_result_is_finite_json():
     json.dumps(out, allow_nan=False)  # raises on NaN or infinity
 
 
+def test_the_result_holds_figures_and_the_apa_sentences_are_added_by_presentation():
+    from study import apa
+
+    res = run(table(good(n=8, k=4)))
+    assert "apa" not in res.to_dict()
+    assert apa.lines(res) == {"omnibus": apa.omnibus_line(res), "sphericity": apa.sphericity_line(res),
+                              "friedman": apa.friedman_line(res)}
+
+
 def test_csv_errors(tmp_path):
     with pytest.raises(UserError, match="does not exist"):
         read_csv(str(tmp_path / "nope.csv"))

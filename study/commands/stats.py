@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     res = analyze(df, args.dv, args.within, args.subject, order=order, padjust=args.padjust,
                   alpha=args.alpha, aggregation=args.aggregate, missing=args.missing,
                   source=args.file)
-    text = (json.dumps(res.to_dict(), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+    text = (json.dumps({**res.to_dict(), "apa": apa.lines(res)}, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
             if args.json else render_text(res))
     if args.out:
         atomic_write(args.out, text)
