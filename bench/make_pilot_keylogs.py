@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from participants.base import Participant, QueryPrompt, Response  # noqa: E402
 from participants.replay import ReplayParticipant  # noqa: E402
-from study.dialogue import episode_seed, run_dialogue_episode, run_episodes  # noqa: E402
+from study.dialogue import run_dialogue_episode, run_episodes, session_episode_seed  # noqa: E402
 from study.robot import make_policy  # noqa: E402
 from study.tasks import make_task  # noqa: E402
 
@@ -96,7 +96,7 @@ def record(out: Path, pid: str, task_name: str, cfg: dict) -> Path:
     policy = make_policy(task)
     person = CarefulPerson(child, pid, np.random.default_rng(cfg["seed"]), cfg["think"], cfg["slip"])
     for e in range(EPISODES):
-        run_dialogue_episode(task, policy, person, e, episode_seed(cfg["seed"], e))
+        run_dialogue_episode(task, policy, person, e, session_episode_seed(cfg["seed"], e))
     child.expect(pexpect.EOF)
     child.close()
     task.close()

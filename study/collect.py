@@ -25,14 +25,14 @@ DEFAULT_EPISODES = {"fetch_tool": 1200, "table_assembly": 1200, "false_belief": 
 COLLECT_STREAM = 0
 
 
-def episode_seed(seed: int, episode: int) -> int:
+def training_episode_seed(seed: int, episode: int) -> int:
     """Independent, reproducible seed of one episode."""
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
 def episode_start(task, seed: int, episode: int) -> tuple[np.random.Generator, object, int]:
     """The random stream, collection plan and reset seed of training episode ``episode``."""
-    rng = np.random.default_rng(episode_seed(seed, episode))
+    rng = np.random.default_rng(training_episode_seed(seed, episode))
     plan = task.collection_plan(rng, episode)
     return rng, plan, int(rng.integers(2**31))
 

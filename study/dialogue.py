@@ -20,7 +20,7 @@ ROW_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "resp
               "honest_answer", "robot_action")
 
 
-def episode_seed(seed: int, episode: int) -> int:
+def session_episode_seed(seed: int, episode: int) -> int:
     """The task seed of ``episode`` in a session seeded ``seed``."""
     return 1000 * seed + episode
 

@@ -170,9 +170,9 @@ class Protocol:
 
     def episode_seeds(self, participant: ParticipantSpec) -> list[int]:
         """Task seeds of a participant's episodes (the key-log convention of study.dialogue)."""
-        from study.dialogue import episode_seed
+        from study.dialogue import session_episode_seed
 
-        return [episode_seed(participant.seed, e) for e in range(self.episodes_per_task)]
+        return [session_episode_seed(participant.seed, e) for e in range(self.episodes_per_task)]
 
 
 class _Checker:

@@ -45,7 +45,7 @@ class _Logging(Participant):
 
 def keylog_study(root: Path, tasks: tuple[str, ...] = ("fetch_tool",), episodes: int = 1) -> tuple[Path, dict[str, Path]]:
     """A protocol with one key-log participant, and a valid key log per task bound to it."""
-    from study.dialogue import dialogue_steps, episode_seed
+    from study.dialogue import dialogue_steps, session_episode_seed
     from study.robot import make_policy
     from study.tasks import make_task
 
@@ -56,7 +56,7 @@ def keylog_study(root: Path, tasks: tuple[str, ...] = ("fetch_tool",), episodes:
     proto = root / "kl.toml"
     proto.write_text(text)
     sha = hashlib.sha256(proto.read_bytes()).hexdigest()
-    seeds = [episode_seed(11, e) for e in range(episodes)]
+    seeds = [session_episode_seed(11, e) for e in range(episodes)]
     for t, path in logs.items():
         writer = KeyLogWriter(path, KeyLogHeader(task=t, participant="K01", protocol_checksum=sha,
                                                  seeds={"session": 11, "episodes": seeds}))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from study.collect import DEFAULT_EPISODES, collect_arrays, episode_start
-from study.dialogue import episode_seed as session_episode_seed
+from study.dialogue import session_episode_seed
 from study.evaluate import episode_plan
 from study.tasks import TASK_NAMES, make_task
 

@@ -18,7 +18,7 @@ from participants.keyboard import KeyboardParticipant, KeyReader
 from participants.keylog import KeyLogHeader, KeyLogWriter, read_keylog
 from participants.replay import ReplayParticipant
 from study.cli import main as cli_main
-from study.dialogue import episode_seed, run_episodes
+from study.dialogue import run_episodes, session_episode_seed
 from study.robot import make_policy
 from study.tasks import make_task
 
@@ -87,7 +87,7 @@ def test_live_session_through_a_pty_replays_to_identical_results(tmp_path, task_
     mirror = make_task(task_name)
     driver = PtyDriver(child, task_name)
     mirror_rows = run_episodes(mirror, make_policy(mirror), driver,
-                               [episode_seed(5, e) for e in range(2)])
+                               [session_episode_seed(5, e) for e in range(2)])
     mirror.close()
     child.expect(pexpect.EOF)
     child.close()

@@ -14,7 +14,7 @@ from pathlib import Path
 from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
 from study import names
-from study.dialogue import episode_seed, run_dialogue_episode, write_rows
+from study.dialogue import run_dialogue_episode, session_episode_seed, write_rows
 from study.errors import UserError
 from study.outputs import check_output_file
 from study.protocol import MAX_EPISODES, MAX_SEED, id_problem
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
                           force=args.force, create_parent=True)
     if args.force:
         csv_path.unlink(missing_ok=True)
-    seeds = [episode_seed(args.seed, e) for e in range(args.episodes)]
+    seeds = [session_episode_seed(args.seed, e) for e in range(args.episodes)]
     header = KeyLogHeader(task=args.task, participant=args.participant,
                           protocol_checksum=protocol_checksum(args.protocol),
                           seeds={"session": args.seed, "episodes": seeds})
