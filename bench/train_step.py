@@ -1,5 +1,8 @@
 """Milliseconds per training step for each method (and d_chi), side by side, fp32 vs bf16.
 
+The last column is the ratio bf16 / fp32 measured in the same run; the header says whether this
+CPU computes bf16 natively (`leapt.nets.native_bf16`), i.e. which of the two training uses.
+
     .venv/bin/python bench/train_step.py [--task fetch_tool] [--batch 16] [--steps 8]
 
 Uses data/<task> when present, otherwise a synthetic dataset of the same layout. One thread.
@@ -21,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from leapt.data import to_batch  # noqa: E402
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
+from leapt.nets import native_bf16  # noqa: E402
 from leapt.presets import model_config  # noqa: E402
 from leapt.train import build_module  # noqa: E402
 
@@ -61,14 +65,15 @@ def main() -> None:
     batch = to_batch(ds, np.arange(min(args.batch, ds.episodes)))
     cfg = model_config(args.task)
     print(f"data {src}: batch {batch['robot_image'].shape[0]} x T{ds.T}, 1 thread, median of {args.steps} steps")
-    print(f"{'method':20s} {'params':>9s} {'fp32 ms':>9s} {'bf16 ms':>9s}")
+    print(f"native bf16 on this CPU: {native_bf16()} (training uses {'bf16' if native_bf16() else 'fp32'})")
+    print(f"{'method':20s} {'params':>9s} {'fp32 ms':>9s} {'bf16 ms':>9s} {'bf16/fp32':>9s}")
     for m in (*METHODS, "perspective"):
         torch.manual_seed(0)
         mod = build_module(m, ds.specs, cfg).train()
         n = sum(p.numel() for p in mod.parameters())
         f32 = time_steps(mod, batch, args.steps, False)
         b16 = time_steps(mod, batch, args.steps, True)
-        print(f"{m:20s} {n:9d} {f32:9.1f} {b16:9.1f}")
+        print(f"{m:20s} {n:9d} {f32:9.1f} {b16:9.1f} {b16 / f32:9.2f}")
 
 
 if __name__ == "__main__":
