@@ -46,6 +46,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from study import metrics, names
+from study.tasks import task_class
+from study.tasks.base import TestPlan
 
 TASKS, METHODS = names.TASKS, names.METHODS
 FIELDS = ("task", "condition", "method", "episode", "step", "measure", "value")
@@ -103,40 +105,15 @@ class EvalConfig:
 
 
 # ---- test conditions ------------------------------------------------------------------------
-@dataclass
-class Plan:
-    """One test episode: reset options and how the robot acts."""
-
-    condition: str
-    reset_seed: int
-    options: dict
-    hypothesis_key: str  # the reset option that sets the hidden state
-    hypotheses: list
-    swap_at: int | None = None  # False-Belief: the step at which the robot swaps the boxes
-
-
-FT_SCRIPT = (("idle", "none"), ("idle", "colour"), ("idle", "type"))  # then fetch what was pinned
+Plan = TestPlan  # one test episode; each task states its own (`Task.test_plan`)
 
 
 def episode_plan(task_name: str, episode: int, seed: int) -> Plan:
-    """The paper's test condition for `episode` (balanced over the hidden states)."""
+    """The paper's test condition for `episode` (balanced over the hidden states by the task)."""
+    if task_name not in TASKS:
+        raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASKS)}")
     reset_seed = int(np.random.SeedSequence([seed, 1000 + TASKS.index(task_name), episode]).generate_state(1)[0])
-    if task_name == "fetch_tool":
-        return Plan("honest", reset_seed, {"instruction": episode % 6}, "instruction", list(range(6)))
-    if task_name == "table_assembly":
-        rng = np.random.default_rng(reset_seed)
-        hole = int(rng.integers(13))
-        # the human on the near side, low enough to see socket and peg; the robot high, behind it
-        return Plan("human_near_low", reset_seed, {"hole": hole, "table_x": 0.0, "human": (0.0, 0.45),
-                                                   "robot": (0.0, 1.25)}, "hole", list(range(13)))
-    if task_name == "false_belief":
-        switched = episode % 2 == 1
-        opts = {"drill_box": ("red", "green")[(episode // 2) % 2], "red_side": (episode // 4) % 2,
-                "robot_pose": "behind"}
-        # the robot swaps the boxes with its own action, as in training (step 1 -> 2, the human away)
-        return Plan("switched" if switched else "not_switched", reset_seed, opts, "drill_box", ["red", "green"],
-                    swap_at=1 if switched else None)
-    raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASKS)}")
+    return task_class(task_name).test_plan(episode, reset_seed)
 
 
 @dataclass
@@ -152,23 +129,11 @@ class Record:
 
 def run_world(task: Any, plan: Plan) -> list[Record]:
     """Play the test episode with honest answers (the methods only watch); returns its steps."""
-    from study.robot import make_policy
-
     step = task.reset(plan.reset_seed, **plan.options)
     records = [Record(step, task.step_arrays(step))]
-    policy = make_policy(task) if task.name == "table_assembly" else None
+    act = task.test_actor(plan)
     while not step.done:
-        if task.name == "fetch_tool":
-            i = step.t
-            if i < len(FT_SCRIPT):
-                action, query = FT_SCRIPT[i]
-            else:
-                b = step.truth.robot_belief
-                action, query = (f"fetch:{step.truth.classes[int(np.argmax(b))]}" if b.max() == 1 else "idle"), "none"
-        elif policy is not None:
-            action, query = policy.act(step)
-        else:
-            action, query = ("swap_boxes" if plan.swap_at == step.t else "idle"), "none"
+        action, query = act(step)
         answer = task.honest_answer(query)
         records[-1].action, records[-1].query, records[-1].answer = action, query, answer
         step = task.step(action, query, answer)

@@ -8,7 +8,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from study.robot import make_policy
 from study.tasks import CAMERAS, Step, Task, make_task
 
 SCALE = 3
@@ -16,26 +15,8 @@ TEXT_W = 640
 
 
 def demo_episode(task: Task, seed: int) -> Iterator[Step]:
-    """The task's test condition as the paper shows it, with honest answers."""
-    if task.name == "fetch_tool":
-        step = task.reset(seed, instruction=2)  # brown table
-        yield step
-        for action, query in (("idle", "none"), ("idle", "colour"), ("idle", "type"), ("fetch:brown_table", "none")):
-            step = task.step(action, query)
-            yield step
-    elif task.name == "table_assembly":
-        step = task.reset(seed, hole=9, table_x=-0.12, human=(0.0, 0.45), robot=(0.0, 1.25))
-        yield step
-        policy = make_policy(task)  # the robot of the study sessions, with honest answers
-        for _ in range(task.T - 1):
-            step = task.step(*policy.act(step))
-            yield step
-    else:
-        step = task.reset(seed, drill_box="red", red_side=0)
-        yield step
-        for t in range(task.T - 1):
-            step = task.step("swap_boxes" if t == 1 else "idle")  # swapped while the human is away
-            yield step
+    """The task's test condition as the paper shows it, with honest answers (`Task.preview_episode`)."""
+    return task.preview_episode(seed)
 
 
 def _fmt(p: np.ndarray, classes: list[str]) -> str:

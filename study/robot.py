@@ -149,22 +149,13 @@ class TableAssemblyPolicy(RobotPolicy):
 
 def make_policy(task: Any, **params: Any) -> RobotPolicy:
     """The scripted session policy for ``task`` (a Task or its name), with policy parameters
-    (``policy = "scripted"`` may be given; information-gain policies: study.query_policy)."""
-    name = task if isinstance(task, str) else task.name
+    (``policy = "scripted"`` may be given; information-gain policies: study.query_policy). Each
+    task states its own (`Task.session_policy`)."""
+    from study.tasks import task_class
+
+    cls = task_class(task) if isinstance(task, str) else type(task)
     params = dict(params)
     policy = params.pop("policy", "scripted")
     if policy != "scripted":
         raise ValueError(f"policy {policy!r} reads a belief; build it with study.query_policy.session_policy")
-    if name == "fetch_tool":
-        if isinstance(task, str):
-            raise ValueError("the fetch_tool policy needs the task object (for its tools)")
-        tools = [a.split(":", 1)[1] for a in task.robot_actions if a.startswith("fetch:")]
-        order = tuple(params.pop("order", ("colour", "type")))
-        if params:
-            raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")
-        return FetchToolPolicy(tools, order=order)
-    if name == "table_assembly":
-        if params:
-            raise ValueError(f"unknown table_assembly policy parameter(s): {sorted(params)}")
-        return TableAssemblyPolicy()
-    raise ValueError(f"no robot policy for task {name!r}; policies exist for fetch_tool and table_assembly")
+    return cls.session_policy(**params)

@@ -11,7 +11,7 @@ A step happens in this order, the same in data collection and in study sessions:
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -19,6 +19,7 @@ import numpy as np
 
 from leapt.spec import ModalitySpec
 from participants.base import QueryPrompt
+from study.robot import RobotPolicy
 from study.tasks import scene
 from study.tasks.render import BatchRenderer
 from study.tasks.vocab import Vocab
@@ -48,6 +49,19 @@ class CollectionPlan:
     kind: str
     options: dict
     act: Callable[[Step], tuple[str, str, str | None]]
+
+
+@dataclass
+class TestPlan:
+    """One evaluation episode under the paper's test condition (study.evaluate): its reset
+    options, the hidden state they set and how the robot acts (`Task.test_actor`)."""
+
+    condition: str
+    reset_seed: int
+    options: dict
+    hypothesis_key: str  # the reset option that sets the hidden state
+    hypotheses: list
+    swap_at: int | None = None  # False-Belief: the step at which the robot swaps the boxes
 
 
 @dataclass
@@ -259,6 +273,28 @@ class Task(ABC):
         The default is a random-action episode; tasks override it to balance the hidden state by
         ``index`` and to mix in the session's own policy and the test conditions (SPEC §4)."""
         return CollectionPlan("random", self.collection_options(rng), lambda step: (*self.random_action(rng), None))
+
+    # ---- what the study and the evaluation ask of a task -----------------------------------
+    @classmethod
+    def session_policy(cls, **params) -> RobotPolicy:
+        """The scripted robot of the study sessions (`study.robot.make_policy`), with its policy
+        parameters; a task without one is not a study task."""
+        raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
+
+    @classmethod
+    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
+        """Evaluation episode ``episode`` under the paper's test condition, balanced over the
+        hidden states by ``episode`` (`study.evaluate.episode_plan` draws ``reset_seed``)."""
+        raise NotImplementedError(f"task {cls.name!r} has no evaluation plan")
+
+    def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
+        """How the robot acts in an evaluation episode: ``act(step) -> (action, query)``."""
+        raise NotImplementedError(f"task {self.name!r} has no evaluation actor")
+
+    def preview_episode(self, seed: int) -> Iterator[Step]:
+        """The task's test condition as the paper shows it, with honest answers (the contact
+        sheets of `leapt-study tasks preview`): the reset step, then one per step."""
+        raise NotImplementedError(f"task {self.name!r} has no preview episode")
 
     #: Whether belief-PT human streams are fed the dialogue (the robot's query and the human's own
     #: answer), chosen per task by measurement (docs/MODELS.md, "What the human streams are fed").

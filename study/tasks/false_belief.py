@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from study.tasks import scene
-from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.vocab import Vocab
 
 SIDES = ("left", "right")
@@ -197,3 +197,24 @@ class FalseBelief(Task):
                                   lambda step: ("swap_boxes" if step.t == swap_at else "idle", "none", None))
         options.update(robot_pose=POSES_ORDER[int(rng.integers(3))])
         return CollectionPlan("random", options, lambda step: (*self.random_action(rng), None))
+
+    # ---- evaluation ------------------------------------------------------------------------
+    @classmethod
+    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
+        """Switched on odd episodes; drill box and red side balanced. The robot swaps the boxes
+        with its own action, as in training (step 1 -> 2, the human away)."""
+        switched = episode % 2 == 1
+        opts = {"drill_box": ("red", "green")[(episode // 2) % 2], "red_side": (episode // 4) % 2,
+                "robot_pose": "behind"}
+        return TestPlan("switched" if switched else "not_switched", reset_seed, opts, "drill_box", ["red", "green"],
+                        swap_at=1 if switched else None)
+
+    def test_actor(self, plan: TestPlan):
+        return lambda step: (("swap_boxes" if plan.swap_at == step.t else "idle"), "none")
+
+    def preview_episode(self, seed: int):
+        step = self.reset(seed, drill_box="red", red_side=0)
+        yield step
+        for t in range(self.T - 1):
+            step = self.step("swap_boxes" if t == 1 else "idle")  # swapped while the human is away
+            yield step

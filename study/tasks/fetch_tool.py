@@ -12,9 +12,11 @@ import functools
 import numpy as np
 
 from study.tasks import scene
-from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.vocab import Vocab
 
+#: the evaluation's robot: silent, then colour, then type, then it fetches what the answers pinned
+TEST_SCRIPT = (("idle", "none"), ("idle", "colour"), ("idle", "type"))
 TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine", "blue_machine")
 TYPES = ("cabinet", "table", "machine")
 COLOURS = ("brown", "white", "red", "blue")
@@ -293,3 +295,35 @@ class FetchTool(Task):
             action = "switch_seats"
         query = self.vocab.queries[1 + rng.integers(3)] if rng.random() < 0.6 else "none"
         return action, query
+
+    # ---- study and evaluation --------------------------------------------------------------
+    @classmethod
+    def session_policy(cls, order=("colour", "type"), **params):
+        """Ask colour or type (in ``order``) until the answers pin one tool, then fetch it."""
+        from study.robot import FetchToolPolicy
+
+        if params:
+            raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")
+        tools = [a.split(":", 1)[1] for a in cls.robot_actions if a.startswith("fetch:")]
+        return FetchToolPolicy(tools, order=tuple(order))
+
+    @classmethod
+    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
+        """The instruction cycles through the six tools."""
+        return TestPlan("honest", reset_seed, {"instruction": episode % 6}, "instruction", list(range(6)))
+
+    def test_actor(self, plan: TestPlan):
+        def act(step: Step) -> tuple[str, str]:
+            if step.t < len(TEST_SCRIPT):
+                return TEST_SCRIPT[step.t]
+            b = step.truth.robot_belief
+            return (f"fetch:{step.truth.classes[int(np.argmax(b))]}" if b.max() == 1 else "idle"), "none"
+
+        return act
+
+    def preview_episode(self, seed: int):
+        step = self.reset(seed, instruction=2)  # brown table
+        yield step
+        for action, query in (("idle", "none"), ("idle", "colour"), ("idle", "type"), ("fetch:brown_table", "none")):
+            step = self.step(action, query)
+            yield step

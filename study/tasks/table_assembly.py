@@ -11,7 +11,7 @@ import numpy as np
 
 from leapt.spec import ModalitySpec
 from study.tasks import scene
-from study.tasks.base import CollectionPlan, Step, Task, Truth, normalise
+from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.vocab import Vocab
 
 GRID = 0.04  # table and hole positions lie on this grid
@@ -322,3 +322,33 @@ class TableAssembly(Task):
             return action, query, self.collection_answer(rng, query)
 
         return CollectionPlan("session", options, act_session)
+
+    # ---- study and evaluation --------------------------------------------------------------
+    @classmethod
+    def session_policy(cls, **params):
+        """Ask "where", move the table towards the answer, push it down once it is aligned."""
+        from study.robot import TableAssemblyPolicy
+
+        if params:
+            raise ValueError(f"unknown table_assembly policy parameter(s): {sorted(params)}")
+        return TableAssemblyPolicy()
+
+    @classmethod
+    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
+        """A random hole; the human on the near side, low enough to see socket and peg; the
+        robot high, behind it."""
+        rng = np.random.default_rng(reset_seed)
+        hole = int(rng.integers(13))
+        return TestPlan("human_near_low", reset_seed, {"hole": hole, "table_x": 0.0, "human": (0.0, 0.45),
+                                                      "robot": (0.0, 1.25)}, "hole", list(range(13)))
+
+    def test_actor(self, plan: TestPlan):
+        return self.session_policy().act  # the robot of the study sessions
+
+    def preview_episode(self, seed: int):
+        step = self.reset(seed, hole=9, table_x=-0.12, human=(0.0, 0.45), robot=(0.0, 1.25))
+        yield step
+        policy = self.session_policy()  # the robot of the study sessions, with honest answers
+        for _ in range(self.T - 1):
+            step = self.step(*policy.act(step))
+            yield step
