@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from study.outputs import atomic_write
-from study.tasks import TASK_NAMES, Task, make_task
+from study.tasks import TASK_NAMES, Task, make_task, task_class
 
 VIEWS = ("world", "ego")
 FORMAT_VERSION = 1
@@ -34,84 +34,7 @@ DEFAULT_ROOT = Path("checkpoints/classifiers")
 TARGET_ACCURACY = 0.99  # SPEC §5: the instrument must be at least this accurate on held-out renders
 
 
-# ---- rendering labelled examples ------------------------------------------------------------
-def _fetch_tool(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-    from study.tasks.fetch_tool import TOOLS
-
-    # In "ego", either agent may be the one at the near seat: the PT model learns that view
-    # from the robot sitting there, the human camera is what it should predict.
-    swap = bool(rng.random() < 0.5)
-    step = task.reset(int(rng.integers(2**31)), instruction=k, swap_roles=swap, jitter=float(rng.uniform(0, 0.06)))
-    for _ in range(int(rng.integers(3))):
-        action, _query = task.random_action(rng)
-        if view == "ego" and action == "switch_seats":
-            action = "idle"
-        step = task.step(action, "none")
-    assert step.truth.label == k and step.truth.classes[k] == TOOLS[k]
-    if view == "world":
-        return step.images["world"]
-    agent = next(a for a, seat in task.seats.items() if seat == "near")
-    return step.images[agent] if step.truth.visible[agent] else None
-
-
-def _table_pairs() -> dict[int, list[tuple[int, float]]]:
-    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
-    from study.tasks.table_assembly import BIN_CLASSES, GRID, HOLE_VALUES, TABLE_LIMIT, d_bin
-
-    n = int(round(TABLE_LIMIT / GRID))
-    pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
-    for h, hx in enumerate(HOLE_VALUES):
-        for tx in np.round(np.arange(-n, n + 1) * GRID, 4):
-            pairs[BIN_CLASSES.index(d_bin(round(float(hx) - float(tx), 4)))].append((h, float(tx)))
-    return pairs
-
-
-_TABLE_PAIRS: dict[int, list[tuple[int, float]]] = {}
-
-
-def _table_assembly(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-    from study.tasks.table_assembly import AGENT_X_RANGE, AGENT_Z_RANGE
-
-    if not _TABLE_PAIRS:
-        _TABLE_PAIRS.update(_table_pairs())
-    hole, table_x = _TABLE_PAIRS[k][int(rng.integers(len(_TABLE_PAIRS[k])))]
-    robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
-    # Ego: low seats, where the human may see under the table; visibility is then measured.
-    z_hi = 0.8 if view == "ego" else AGENT_Z_RANGE[1]
-    human = (rng.uniform(*AGENT_X_RANGE), rng.uniform(AGENT_Z_RANGE[0], z_hi))
-    step = task.reset(int(rng.integers(2**31)), hole=hole, table_x=table_x, robot=robot, human=human)
-    if rng.random() < 0.2:  # a pushed-down (assembled) table where d = 0 allows it
-        step = task.step("push_down", "none")
-    assert step.truth.label == k
-    if view == "world":
-        return step.images["world"]
-    # d needs both ends: the socket (the task's "can see") and the peg above it.
-    return step.images["human"] if step.truth.visible["human"] and task.sees("human", ("peg",)) else None
-
-
-def _false_belief(task: Task, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-    drill_box = ("red", "green")[int(rng.integers(2))]
-    red_side = k if drill_box == "red" else 1 - k
-    robot_pose = ("front", "behind")[int(rng.integers(2))]
-    if view == "ego":
-        human = "front"
-    else:
-        human = ("front", "behind", "away")[int(rng.integers(3))]
-    step = task.reset(int(rng.integers(2**31)), drill_box=drill_box, red_side=red_side, robot_pose=robot_pose,
-                      human_schedule=(human,) * task.T)
-    assert step.truth.label == k
-    if view == "world":
-        return step.images["world"]
-    return step.images["human"] if step.truth.visible["human"] else None
-
-
-_SAMPLERS: dict[str, Callable[[Task, str, int, np.random.Generator], np.ndarray | None]] = {
-    "fetch_tool": _fetch_tool,
-    "table_assembly": _table_assembly,
-    "false_belief": _false_belief,
-}
-
-
+# ---- rendering labelled examples (each task draws its own: `Task.labelled_view`) ---------
 def check_task_view(task_name: str, view: str) -> None:
     """ValueError naming the valid choices for an unknown task or view."""
     if task_name not in TASK_NAMES:
@@ -124,7 +47,7 @@ def render_example(task: Task, view: str, k: int, rng: np.random.Generator, max_
     """One 64x64 RGB image of class `k` of `task` in `view` (a fresh random state and poses)."""
     check_task_view(task.name, view)
     for _ in range(max_tries):
-        img = _SAMPLERS[task.name](task, view, k, rng)
+        img = task.labelled_view(view, k, rng)
         if img is not None:
             return img
     raise RuntimeError(f"{task.name}/{view}: no state of class {k} with the hidden thing visible in {max_tries} tries")
@@ -287,13 +210,10 @@ class TrainConfig:
     shift: int = 2  #: random translation in pixels (augmentation), 0 to disable
 
 
-#: Table-Assembly's bins differ by one 4 cm grid step (2-3 px): it needs more renders and epochs.
-TASK_CONFIGS: dict[str, TrainConfig] = {"table_assembly": TrainConfig(n_train_per_class=400, epochs=30)}
-
-
 def default_config(task_name: str) -> TrainConfig:
-    """The training sizes of the checkpointed instrument for `task_name`."""
-    return TASK_CONFIGS.get(task_name, TrainConfig())
+    """The training sizes of the checkpointed instrument for `task_name` (the task's
+    `classifier_settings` over the defaults)."""
+    return TrainConfig(**task_class(task_name).classifier_settings)
 
 
 def _augment(x: torch.Tensor, shift: int, gen: torch.Generator) -> torch.Tensor:

@@ -16,11 +16,15 @@ from leapt.dataset_io import Dataset, save_dataset
 from leapt.train import code_version
 from study.tasks import make_task
 
-#: The paper's dataset sizes (episodes; `paper` preset).
-PAPER_EPISODES = {"fetch_tool": 100, "table_assembly": 300, "false_belief": 30}
-#: Default sizes, chosen by measurement (docs/MODELS.md): the paper's sizes cannot balance the
-#: hidden state and the dialogue (90 Fetch-Tool training episodes held 5 white tables).
-DEFAULT_EPISODES = {"fetch_tool": 1200, "table_assembly": 1200, "false_belief": 400}
+
+def default_episodes(task_name: str) -> int:
+    """The dataset size of the `pilot` preset (leapt.presets), chosen by measurement
+    (docs/MODELS.md): the paper's sizes cannot balance the hidden state and the dialogue (90
+    Fetch-Tool training episodes held 5 white tables)."""
+    from leapt.presets import train_preset
+
+    return train_preset(task_name, "pilot").episodes
+
 #: Training seeds are drawn from this stream; evaluation episodes use `SeedSequence([seed, 1000 + task, e])`.
 COLLECT_STREAM = 0
 
@@ -77,7 +81,7 @@ def collect_arrays(task_name: str, episodes: int, seed: int, progress: bool = Tr
 
 def collect_dataset(task_name: str, episodes: int | None = None, seed: int = 0,
                     out_dir: str | Path | None = None, progress: bool = True) -> Path:
-    """Collect and save a dataset; defaults: the paper's size, `data/<task>`."""
-    n = DEFAULT_EPISODES[task_name] if episodes is None else episodes
+    """Collect and save a dataset; defaults: the pilot preset's size, `data/<task>`."""
+    n = default_episodes(task_name) if episodes is None else episodes
     out = Path(out_dir) if out_dir is not None else Path("data") / task_name
     return save_dataset(collect_arrays(task_name, n, seed, progress), out)

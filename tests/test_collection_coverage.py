@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.collect import DEFAULT_EPISODES, collect_arrays, episode_start
+from study.collect import collect_arrays, default_episodes, episode_start
 from study.dialogue import session_episode_seed
 from study.evaluate import episode_plan
 from study.tasks import TASK_NAMES, make_task
@@ -16,10 +16,10 @@ from study.tasks import TASK_NAMES, make_task
 def test_evaluation_and_session_episodes_are_disjoint_from_training_by_seed(name):
     task = make_task(name)
     try:
-        train = {episode_start(task, 0, e)[2] for e in range(DEFAULT_EPISODES[name])}
+        train = {episode_start(task, 0, e)[2] for e in range(default_episodes(name))}
     finally:
         task.close()
-    assert len(train) == DEFAULT_EPISODES[name]  # no repeated training episode either
+    assert len(train) == default_episodes(name)  # no repeated training episode either
     evaluation = {episode_plan(name, e, s).reset_seed for e in range(200) for s in range(3)}
     sessions = {session_episode_seed(s, e) for s in range(100) for e in range(100)}
     assert not train & evaluation

@@ -291,6 +291,16 @@ class Task(ABC):
         """How the robot acts in an evaluation episode: ``act(step) -> (action, query)``."""
         raise NotImplementedError(f"task {self.name!r} has no evaluation actor")
 
+    #: training sizes of this task's evaluation classifiers (`study.classifiers.TrainConfig`
+    #: fields over its defaults)
+    classifier_settings: dict = {}
+
+    def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+        """One labelled example for the evaluation classifiers (`study.classifiers`): a fresh
+        random state of class ``k`` and its "world" (task-complete) image, or for "ego" the view
+        of an agent that can see the hidden thing; None when this draw does not show it."""
+        raise NotImplementedError(f"task {self.name!r} draws no labelled examples")
+
     def preview_episode(self, seed: int) -> Iterator[Step]:
         """The task's test condition as the paper shows it, with honest answers (the contact
         sheets of `leapt-study tasks preview`): the reset step, then one per step."""

@@ -218,3 +218,18 @@ class FalseBelief(Task):
         for t in range(self.T - 1):
             step = self.step("swap_boxes" if t == 1 else "idle")  # swapped while the human is away
             yield step
+
+    def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+        drill_box = ("red", "green")[int(rng.integers(2))]
+        red_side = k if drill_box == "red" else 1 - k
+        robot_pose = ("front", "behind")[int(rng.integers(2))]
+        if view == "ego":
+            human = "front"
+        else:
+            human = ("front", "behind", "away")[int(rng.integers(3))]
+        step = self.reset(int(rng.integers(2**31)), drill_box=drill_box, red_side=red_side, robot_pose=robot_pose,
+                          human_schedule=(human,) * self.T)
+        assert step.truth.label == k
+        if view == "world":
+            return step.images["world"]
+        return step.images["human"] if step.truth.visible["human"] else None

@@ -327,3 +327,19 @@ class FetchTool(Task):
         for action, query in (("idle", "none"), ("idle", "colour"), ("idle", "type"), ("fetch:brown_table", "none")):
             step = self.step(action, query)
             yield step
+
+    def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+        # In "ego", either agent may be the one at the near seat: the PT model learns that view
+        # from the robot sitting there, the human camera is what it should predict.
+        swap = bool(rng.random() < 0.5)
+        step = self.reset(int(rng.integers(2**31)), instruction=k, swap_roles=swap, jitter=float(rng.uniform(0, 0.06)))
+        for _ in range(int(rng.integers(3))):
+            action, _query = self.random_action(rng)
+            if view == "ego" and action == "switch_seats":
+                action = "idle"
+            step = self.step(action, "none")
+        assert step.truth.label == k and step.truth.classes[k] == TOOLS[k]
+        if view == "world":
+            return step.images["world"]
+        agent = next(a for a, seat in self.seats.items() if seat == "near")
+        return step.images[agent] if step.truth.visible[agent] else None

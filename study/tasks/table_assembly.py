@@ -352,3 +352,36 @@ class TableAssembly(Task):
         for _ in range(self.T - 1):
             step = self.step(*policy.act(step))
             yield step
+
+    #: the bins differ by one 4 cm grid step (2-3 px): the instrument needs more renders and epochs
+    classifier_settings = {"n_train_per_class": 400, "epochs": 30}
+
+    def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
+        if not _TABLE_PAIRS:
+            _TABLE_PAIRS.update(_table_pairs())
+        hole, table_x = _TABLE_PAIRS[k][int(rng.integers(len(_TABLE_PAIRS[k])))]
+        robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
+        # Ego: low seats, where the human may see under the table; visibility is then measured.
+        z_hi = 0.8 if view == "ego" else AGENT_Z_RANGE[1]
+        human = (rng.uniform(*AGENT_X_RANGE), rng.uniform(AGENT_Z_RANGE[0], z_hi))
+        step = self.reset(int(rng.integers(2**31)), hole=hole, table_x=table_x, robot=robot, human=human)
+        if rng.random() < 0.2:  # a pushed-down (assembled) table where d = 0 allows it
+            step = self.step("push_down", "none")
+        assert step.truth.label == k
+        if view == "world":
+            return step.images["world"]
+        # d needs both ends: the socket (the task's "can see") and the peg above it.
+        return step.images["human"] if step.truth.visible["human"] and self.sees("human", ("peg",)) else None
+
+
+def _table_pairs() -> dict[int, list[tuple[int, float]]]:
+    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
+    n = int(round(TABLE_LIMIT / GRID))
+    pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
+    for h, hx in enumerate(HOLE_VALUES):
+        for tx in np.round(np.arange(-n, n + 1) * GRID, 4):
+            pairs[BIN_CLASSES.index(d_bin(round(float(hx) - float(tx), 4)))].append((h, float(tx)))
+    return pairs
+
+
+_TABLE_PAIRS: dict[int, list[tuple[int, float]]] = {}  # built on first use
