@@ -97,7 +97,8 @@ class EvalConfig:
     out: Path = Path("results/evaluate")
     figures: Path | None = None  # where results_*.png go (default: out)
     checkpoints: Path = Path("models/pilot")  # models folder: shipped format or a raw checkpoints/ folder
-    sheet_episode: int = 2  # Fetch-Tool episode of the qualitative sheet (instruction 2: brown table)
+    figure_task: str = "fetch_tool"  # the task of the paper's PCA figure and qualitative sample sheet
+    sheet_episode: int = 2  # its episode on the sheet (Fetch-Tool's instruction 2: brown table)
     progress: bool = True
     #: belief-PT human streams: "dialogue" (the task's rule, with the dialogue; default), "silent"
     #: (the task's rule, no dialogue) or "shared" (every robot input, the task's rule ignored)
@@ -173,8 +174,10 @@ def hypothesis_truths(scratch: Any, plan: Plan, records: list[Record]) -> list[H
 
 
 def robot_weights(task_name: str, truth: Any, labels: np.ndarray) -> np.ndarray:
-    """p_R(h): the robot's exact belief over the hypotheses (tools / hole positions / drill box)."""
-    if task_name == "table_assembly":
+    """p_R(h): the robot's exact belief over the hypotheses (tools / hole positions / drill box):
+    the task's finer-grained belief where it has one (`Truth.fine["robot"]`, one weight per
+    hypothesis), else the label belief shared among the hypotheses of each label."""
+    if "robot" in truth.fine:
         w = np.asarray(truth.fine["robot"], dtype=float)
     else:  # one hypothesis per label class at every step
         w = np.asarray(truth.robot_belief, dtype=float)[labels]
@@ -301,7 +304,7 @@ def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods:
             row(m, t, "belief_pt_true_kl", metrics.kl_of_labels(human, tr.human_belief))
             cond = conditional_targets(hyp, k)
             row(m, t, "belief_pt_cond_kl", conditional_kl(robot, human, cond, tg["belief_pt"]))
-            if name == "false_belief":
+            if task.belief_accuracy_measured:
                 row(m, t, "fb_accuracy", metrics.belief_accuracy(metrics.histogram(human, k), tr.human_belief))
                 row(m, t, "fb_cond_accuracy", conditional_accuracy(robot, human, cond, tg["belief_pt"]))
             if keep_latents:
@@ -388,8 +391,8 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
             for e in _progress(range(cfg.episodes), cfg.episodes, task_name, cfg.progress):
                 plan = episode_plan(task_name, e, cfg.seed)
                 res = evaluate_episode(task, scratch, plan, e, methods, clfs, cfg.particles, cfg.seed,
-                                       keep_latents=task_name == "fetch_tool",
-                                       keep_sheet=task_name == "fetch_tool" and e == min(cfg.sheet_episode, cfg.episodes - 1),
+                                       keep_latents=task_name == cfg.figure_task,
+                                       keep_sheet=task_name == cfg.figure_task and e == min(cfg.sheet_episode, cfg.episodes - 1),
                                        human_inputs=cfg.human_inputs)
                 rows += res.rows
                 for m, zs in res.latents.items():

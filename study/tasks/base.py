@@ -291,6 +291,9 @@ class Task(ABC):
         """How the robot acts in an evaluation episode: ``act(step) -> (action, query)``."""
         raise NotImplementedError(f"task {self.name!r} has no evaluation actor")
 
+    #: the evaluation also scores per-stream belief accuracy (the False-Belief test's measure)
+    belief_accuracy_measured: bool = False
+
     #: training sizes of this task's evaluation classifiers (`study.classifiers.TrainConfig`
     #: fields over its defaults)
     classifier_settings: dict = {}

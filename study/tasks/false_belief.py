@@ -199,6 +199,8 @@ class FalseBelief(Task):
         return CollectionPlan("random", options, lambda step: (*self.random_action(rng), None))
 
     # ---- evaluation ------------------------------------------------------------------------
+    belief_accuracy_measured = True  # the paper's false-belief measure: is each stream's belief right?
+
     @classmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
         """Switched on odd episodes; drill box and red side balanced. The robot swaps the boxes
