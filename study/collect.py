@@ -13,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from leapt.dataset_io import Dataset, save_dataset
+from leapt.presets import train_preset
 from leapt.train import code_version
 from study.tasks import make_task
 
@@ -21,8 +22,6 @@ def default_episodes(task_name: str) -> int:
     """The dataset size of the `pilot` preset (leapt.presets), chosen by measurement
     (docs/MODELS.md): the paper's sizes cannot balance the hidden state and the dialogue (90
     Fetch-Tool training episodes held 5 white tables)."""
-    from leapt.presets import train_preset
-
     return train_preset(task_name, "pilot").episodes
 
 #: Training seeds are drawn from this stream; evaluation episodes use `SeedSequence([seed, 1000 + task, e])`.

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,12 @@ from study.robot import RobotPolicy
 
 ROW_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "response_time",
               "honest_answer", "robot_action")
+
+
+#: the results columns of one exchange (empty where the robot asked nothing): what was asked,
+#: the answer given, the one a Bayes-rational participant in that seat would give, and the
+#: response time in seconds, so that the report can relate a KL to a wrong or coarse answer
+DIALOGUE_FIELDS = ("query", "answer", "honest_answer", "response_time")
 
 
 def session_episode_seed(seed: int, episode: int) -> int:
@@ -60,6 +66,15 @@ def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, epi
             answer, rt, honest = response.symbol, response.response_time, prompt.honest_answer
         step = task.step(action, query=query, answer=answer)
         yield DialogueStep(step, query, action, rt, honest)
+
+
+def exchange_columns(d: DialogueStep, fmt: Callable[[float], str] = repr) -> dict[str, str]:
+    """The DIALOGUE_FIELDS of one step as text (all empty where nothing was asked); `fmt`
+    writes the response time."""
+    if d.query in (None, "none"):
+        return dict.fromkeys(DIALOGUE_FIELDS, "")
+    return {"query": d.query, "answer": d.step.message, "honest_answer": d.honest_answer or "",
+            "response_time": "" if d.response_time is None else fmt(d.response_time)}
 
 
 def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,

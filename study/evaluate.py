@@ -106,10 +106,7 @@ class EvalConfig:
 
 
 # ---- test conditions ------------------------------------------------------------------------
-Plan = TestPlan  # one test episode; each task states its own (`Task.test_plan`)
-
-
-def episode_plan(task_name: str, episode: int, seed: int) -> Plan:
+def episode_plan(task_name: str, episode: int, seed: int) -> TestPlan:
     """The paper's test condition for `episode` (balanced over the hidden states by the task)."""
     if task_name not in TASKS:
         raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASKS)}")
@@ -128,7 +125,7 @@ class Record:
     answer: str | None = None
 
 
-def run_world(task: Any, plan: Plan) -> list[Record]:
+def run_world(task: Any, plan: TestPlan) -> list[Record]:
     """Play the test episode with honest answers (the methods only watch); returns its steps."""
     step = task.reset(plan.reset_seed, **plan.options)
     records = [Record(step, task.step_arrays(step))]
@@ -152,7 +149,7 @@ class Hyp:
     weights: np.ndarray  # [H], p_R(h)
 
 
-def hypothesis_truths(scratch: Any, plan: Plan, records: list[Record]) -> list[Hyp]:
+def hypothesis_truths(scratch: Any, plan: TestPlan, records: list[Record]) -> list[Hyp]:
     """Replay the episode under every hidden hypothesis; the robot's weight of each per step."""
     per_h = []
     for h in plan.hypotheses:
@@ -252,7 +249,7 @@ def _latents(lb: MethodLike) -> np.ndarray | None:
     return np.concatenate([np.asarray(v, dtype=np.float32).reshape(n, -1) for _, v in sorted(parts.items())], 1)
 
 
-def evaluate_episode(task: Any, scratch: Any, plan: Plan, episode: int, methods: dict[str, MethodLike],
+def evaluate_episode(task: Any, scratch: Any, plan: TestPlan, episode: int, methods: dict[str, MethodLike],
                      classifiers: dict[str, ClassifierLike], n: int, seed: int, keep_latents: bool = False,
                      keep_sheet: bool = False, human_inputs: str = "task") -> EpisodeOutput:
     """All measures of one test episode for every method (each method reset with its own seed)."""

@@ -252,7 +252,7 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
     try:
         if address is None:
             # "local": always a new cluster, never one that `ray start` left on this machine
-            ray.init(address="local", _node_ip_address=node_ip, include_dashboard=False, num_cpus=cpus, **common)
+            ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=cpus, **common)
         else:
             ray.init(address=address, _node_ip_address=node_ip, **common)
     except (ConnectionError, RuntimeError, ValueError) as err:
@@ -305,11 +305,11 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
     outputs.atomic_write(done, result["done"])
 
 
-def run_on_ray(protocol: Protocol, out: Path, jobs: int, seed: int | None, checkpoints: str,
-               stream: str | None, address: str | None, bar: Any, bf16: bool | None = None) -> list[dict]:
-    """Run every unfinished participant as a Ray task; write each one's files as it finishes and
-    count it on `bar`. Returns the summaries (finished ones from an earlier run as skipped).
-    `bf16`: the session's autocast decision (`session.prepare`), the same on every worker."""
+def run_on_ray(protocol: Protocol, out: Path, jobs: int, todo: list[Any], checkpoints: str,
+               address: str | None, bar: Any) -> list[dict]:
+    """Run the participants of `todo` (the session's unfinished `study.session.Job`s, chosen by
+    the parent) as Ray tasks; write each one's files as it finishes and count it on `bar`.
+    Returns their summaries."""
     ray = import_ray(address)
     started = connect(ray, address, jobs)
     pending: dict[Any, str] = {}
@@ -319,15 +319,12 @@ def run_on_ray(protocol: Protocol, out: Path, jobs: int, seed: int | None, check
         digest = bundle_digest(protocol, files)
         shared = ray.put({"protocol": protocol, "models": files})
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(ray_participant)
-        for i, spec in enumerate(protocol.participants):
-            if (out / "parts" / f"{spec.id}.done").exists():
-                summaries.append({"participant": spec.id, "skipped": True})
-                bar.update(1)
-                continue
+        for job in todo:
+            spec = protocol.participants[job.index]
             part = out / "parts" / f"{spec.id}.csv"
-            job = RayJob(i, spec.id, seed, stream, {t: Path(p).read_bytes() for t, p in spec.keylogs.items()},
-                         part.read_bytes() if part.exists() else None, bf16)
-            pending[task.remote(job, [shared], digest)] = spec.id
+            rjob = RayJob(job.index, spec.id, job.seed, job.stream, {t: Path(p).read_bytes() for t, p in spec.keylogs.items()},
+                          part.read_bytes() if part.exists() else None, job.bf16)
+            pending[task.remote(rjob, [shared], digest)] = spec.id
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:

@@ -48,7 +48,7 @@ def check_folder(root: Path) -> None:
 
 def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> tuple[nn.Module, str]:
     """A model from a raw training folder, held to the same rules as a shipped one."""
-    from leapt.models.base import config_read
+    from leapt.models.base import config_diff
     from leapt.presets import model_config
 
     path = checkpoint_path(task, name, root)
@@ -61,9 +61,8 @@ def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> 
         raise UserError(f"{path}: training has not finished; {hint} (it resumes)")
     if preset is not None and ck.get("preset", {}).get("name") != preset:
         raise UserError(f"{path}: trained with preset {ck.get('preset', {}).get('name')!r}, the protocol asks for {preset!r}; {hint}")
-    want, have = config_read(name, model_config(task).to_dict()), config_read(name, ck.get("config", {}))
-    if have != want:
-        diff = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
+    diff = config_diff(name, ck.get("config", {}), model_config(task).to_dict())
+    if diff:
         raise UserError(f"{path}: stale, its model config differs from the code's model_config({task!r}) in {diff}; {hint}")
     return module.eval(), ck["content_checksum"]
 

@@ -24,7 +24,6 @@ from collections.abc import Iterator
 from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -34,14 +33,11 @@ from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study import outputs
+from study.dialogue import DIALOGUE_FIELDS, dialogue_steps, exchange_columns
 from study.errors import Stopped, UserError
 from study.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
 
 RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
-#: per step, what the robot asked and the participant answered (empty where it asked nothing):
-#: the answer given, the one a Bayes-rational participant in that seat would give, and the
-#: response time in seconds, so that the report can relate a KL to a wrong or coarse answer
-DIALOGUE_FIELDS = ("query", "answer", "honest_answer", "response_time")
 MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
 STEP_SECONDS = 1.0  # simulated time the robot takes per step, on top of the participant's answer
 
@@ -86,7 +82,6 @@ def dry_replay(protocol: Protocol) -> None:
     """Replay every key log against its task and the robot policy, without models, before any
     work: an unknown key, a key/symbol mismatch, a wrong query, a missing step, a header-only log
     or answers the session never asks for (`assert_consumed`) are refused up front."""
-    from study.dialogue import dialogue_steps
     from study.robot import make_policy
     from study.tasks import make_task
 
@@ -142,14 +137,6 @@ def read_part(path: Path) -> dict[tuple[str, int], list[dict]]:
 
 def _fmt(v: float) -> str:
     return repr(round(float(v), 10))
-
-
-def dialogue_columns(d: Any) -> dict[str, str]:
-    """The DIALOGUE_FIELDS of one `study.dialogue.DialogueStep` (all empty where nothing was asked)."""
-    if d.query in (None, "none"):
-        return dict.fromkeys(DIALOGUE_FIELDS, "")
-    return {"query": d.query, "answer": d.step.message, "honest_answer": d.honest_answer or "",
-            "response_time": "" if d.response_time is None else _fmt(d.response_time)}
 
 
 # ---- one participant ---------------------------------------------------------------------------
@@ -217,7 +204,6 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
 
     from leapt.live import LiveBelief
     from leapt.train import code_version
-    from study.dialogue import dialogue_steps
     from study.query_policy import TaskDesign, result_fields
     from study.recording import SessionRecording, dialog_entry, verify_recording
     from study.tasks import make_task
@@ -277,7 +263,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
                                            d.response_time) if d.query not in (None, "none") else None)
                     beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
                                                    human=task.human_stream_inputs(step))
-                    talk = dialogue_columns(d)
+                    talk = exchange_columns(d, _fmt)
                     for m in lives:
                         for measure in MEASURES:
                             rows.append({"study": protocol.study, "participant": spec.id, "task": task_name,
@@ -549,20 +535,22 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
                 for i, done in enumerate(finished) if not done]
     t0 = time.perf_counter()
     summaries = [{"participant": s.id, "skipped": True} for s, done in zip(protocol.participants, finished, strict=True)
-                 if done and executor != "ray"]  # the Ray driver reports its own skips
+                 if done]
     try:
         with tqdm(total=len(protocol.participants), initial=len(summaries),
                   desc=f"{protocol.study}: participants", unit="participant") as bar:
             # (closed on errors too, so that a message starts on its own line)
-            if executor == "ray":
+            if not job_list:
+                pass  # every participant finished earlier: no worker, no cluster
+            elif executor == "ray":
                 from study.executors import run_on_ray
 
-                summaries = run_on_ray(protocol, out, jobs, seed, str(checkpoints), stream, address, bar, bf16)
+                summaries += run_on_ray(protocol, out, jobs, job_list, str(checkpoints), address, bar)
             elif jobs <= 1:
                 for job in job_list:
                     summaries.append(_run_guarded(job))
                     bar.update(1)
-            elif job_list:
+            else:
                 # spawn, not fork: each worker opens its own EGL context and torch state. A Pool, not
                 # an executor: on Ctrl-C, SIGTERM or an error, leaving the block terminates the workers.
                 with get_context("spawn").Pool(processes=min(jobs, len(job_list)), initializer=_worker_init) as pool:

@@ -223,7 +223,7 @@ def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: 
     import leapt
     from leapt.data import roles_read
     from leapt.models import ModelConfig
-    from leapt.models.base import config_read
+    from leapt.models.base import config_diff
     from leapt.presets import model_config
     from leapt.spec import ModalitySpec
     from leapt.train import build_module
@@ -232,9 +232,8 @@ def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: 
     if sidecar.get("leapt_version") != leapt.__version__:
         raise _stale(side, f"made by leapt {sidecar.get('leapt_version')!r}, this code is {leapt.__version__!r}", task, name, preset)
     want = model_config(task).to_dict()
-    have, read = config_read(name, need(sidecar, side, "config", dict, task, name)), config_read(name, want)
-    if have != read:
-        diff = sorted(k for k in set(read) | set(have) if read.get(k) != have.get(k))
+    diff = config_diff(name, need(sidecar, side, "config", dict, task, name), want)
+    if diff:
         raise _stale(side, f"field `config` differs from the code's model_config({task!r}) in {diff}", task, name, preset)
     try:
         stored_specs = [ModalitySpec.from_dict(d) for d in need(sidecar, side, "specs", list, task, name)]

@@ -89,6 +89,13 @@ def config_read(method: str, d: dict) -> dict:
     return {k: v for k, v in full.items() if k not in skip}
 
 
+def config_diff(method: str, have: dict, want: dict) -> list[str]:
+    """The settings ``method`` reads in which stored config ``have`` differs from ``want`` (the
+    code's): empty when a model trained with ``have`` is current."""
+    have, want = config_read(method, have), config_read(method, want)
+    return sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+
+
 def flat_dim(specs: list[ModalitySpec]) -> int:
     return sum(int(math.prod(s.shape)) for s in specs)
 

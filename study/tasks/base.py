@@ -282,14 +282,14 @@ class Task(ABC):
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
 
     @classmethod
+    @abstractmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
         """Evaluation episode ``episode`` under the paper's test condition, balanced over the
         hidden states by ``episode`` (`study.evaluate.episode_plan` draws ``reset_seed``)."""
-        raise NotImplementedError(f"task {cls.name!r} has no evaluation plan")
 
+    @abstractmethod
     def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
         """How the robot acts in an evaluation episode: ``act(step) -> (action, query)``."""
-        raise NotImplementedError(f"task {self.name!r} has no evaluation actor")
 
     #: the evaluation also scores per-stream belief accuracy (the False-Belief test's measure)
     belief_accuracy_measured: bool = False
@@ -298,16 +298,16 @@ class Task(ABC):
     #: fields over its defaults)
     classifier_settings: dict = {}
 
+    @abstractmethod
     def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
         """One labelled example for the evaluation classifiers (`study.classifiers`): a fresh
         random state of class ``k`` and its "world" (task-complete) image, or for "ego" the view
         of an agent that can see the hidden thing; None when this draw does not show it."""
-        raise NotImplementedError(f"task {self.name!r} draws no labelled examples")
 
+    @abstractmethod
     def preview_episode(self, seed: int) -> Iterator[Step]:
         """The task's test condition as the paper shows it, with honest answers (the contact
         sheets of `leapt-study tasks preview`): the reset step, then one per step."""
-        raise NotImplementedError(f"task {self.name!r} has no preview episode")
 
     #: Whether belief-PT human streams are fed the dialogue (the robot's query and the human's own
     #: answer), chosen per task by measurement (docs/MODELS.md, "What the human streams are fed").

@@ -324,7 +324,7 @@ class FetchTool(Task):
     def preview_episode(self, seed: int):
         step = self.reset(seed, instruction=2)  # brown table
         yield step
-        for action, query in (("idle", "none"), ("idle", "colour"), ("idle", "type"), ("fetch:brown_table", "none")):
+        for action, query in (*TEST_SCRIPT, ("fetch:brown_table", "none")):
             step = self.step(action, query)
             yield step
 
