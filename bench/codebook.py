@@ -100,7 +100,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=32)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    from study.classifiers import Classifier, checkpoint_path
+    from study.evaluation.classifiers import Classifier, checkpoint_path
 
     ds = load_dataset(args.data or f"data/{args.task}")
     classes = list(ds.manifest["label_classes"])

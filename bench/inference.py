@@ -65,8 +65,8 @@ def _copying_conversions():
 
 
 def load(task: str, method: str, models: Path, specs):
-    from study import shipped
-    from study.models_store import load_module
+    from study.models import shipped
+    from study.models.store import load_module
 
     if (models / task / f"{method}.pt").exists() or shipped.sidecar_path(models, task, method).exists():
         return load_module(task, method, None, models)[0]

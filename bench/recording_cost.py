@@ -21,7 +21,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from study.recording import MEASURES, SessionRecording, dialog_entry  # noqa: E402
+from study.recording.writer import MEASURES, SessionRecording, dialog_entry  # noqa: E402
 from study.tasks import make_task  # noqa: E402
 from study.tasks.snapshot import scene_snapshot  # noqa: E402
 

@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT / "tests"))  # the demo folder generator is test dat
 
 from demo_results import write_demo_results  # noqa: E402
 
-from study.report import write_report  # noqa: E402
+from study.analysis.report import write_report  # noqa: E402
 
 
 def chromium() -> str:

@@ -17,7 +17,7 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from study.session import run_study  # noqa: E402
+from study.session.runner import run_study  # noqa: E402
 
 
 def main() -> None:

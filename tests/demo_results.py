@@ -1,6 +1,6 @@
 """A seeded demo recordings folder for the report's tests and the report screenshot bench.
 
-Test-only data (it was `study.report.write_demo_results`): balanced, with a true method effect,
+Test-only data (it was `study.analysis.report.write_demo_results`): balanced, with a true method effect,
 empty `.rrd` placeholders (the report only links them).
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.report import COLUMNS, METHODS, TASKS
+from study.analysis.report import COLUMNS, METHODS, TASKS
 
 
 def write_demo_results(folder: str | Path, seed: int = 0, n_participants: int = 12,

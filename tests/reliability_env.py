@@ -45,9 +45,9 @@ class _Logging(Participant):
 
 def keylog_study(root: Path, tasks: tuple[str, ...] = ("fetch_tool",), episodes: int = 1) -> tuple[Path, dict[str, Path]]:
     """A protocol with one key-log participant, and a valid key log per task bound to it."""
-    from study.dialogue import dialogue_steps, session_episode_seed
-    from study.robot import make_policy
+    from study.session.dialogue import dialogue_steps, session_episode_seed
     from study.tasks import make_task
+    from study.tasks.robot import make_policy
 
     root.mkdir(parents=True, exist_ok=True)
     logs = {t: root / f"K01_{t}.jsonl" for t in tasks}

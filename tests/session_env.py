@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from study.classifiers import TrainConfig, checkpoint_path, train_classifier
 from study.collect import collect_dataset
-from study.protocol import METHODS
-from study.training import train_task_models
+from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
+from study.models.training import train_task_models
+from study.session.protocol import METHODS
 
 TASKS = ("fetch_tool", "table_assembly")
 

@@ -6,11 +6,11 @@ Budget: small render sets and few epochs (the checkpointed instrument uses
 
 import numpy as np
 import pytest
+from oracle import _counts, scenario_truth, score_reference
 
-from study import classifiers as C
-from study import metrics
 from study.cli import main
-from study.oracle import _counts, scenario_truth, score_reference
+from study.evaluation import classifiers as C
+from study.evaluation import metrics
 from study.tasks.fetch_tool import TOOLS
 
 SMALL = C.TrainConfig(n_train_per_class=60, n_test_per_class=30, epochs=8)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from study.collect import collect_arrays, default_episodes, episode_start
-from study.dialogue import session_episode_seed
-from study.evaluate import episode_plan
+from study.evaluation.run import episode_plan
+from study.session.dialogue import session_episode_seed
 from study.tasks import TASK_NAMES, make_task
 
 

@@ -1,9 +1,9 @@
-"""The science issue's target figures from evaluation rows (study.eval_targets)."""
+"""The science issue's target figures from evaluation rows (study.evaluation.targets)."""
 
 import pandas as pd
 import pytest
 
-from study.eval_targets import kl_markdown, target_figures, targets_markdown
+from study.evaluation.targets import kl_markdown, target_figures, targets_markdown
 
 
 def _rows(values: dict[str, list[float]], limit: list[float], task: str = "fetch_tool") -> pd.DataFrame:

@@ -1,4 +1,4 @@
-"""The evaluation chain of `study/evaluate.py` on reference "methods" with the LiveBelief interface.
+"""The evaluation chain of `study/evaluation/run.py` on reference "methods" with the LiveBelief interface.
 
 The fakes draw classes (stratified, N = 120, so every histogram the truths allow is exact) and emit
 images whose first pixel is the class; a fake classifier reads it back. An oracle that samples the
@@ -13,9 +13,10 @@ import csv
 
 import numpy as np
 import pytest
+from oracle import _counts
 
-from study import metrics
-from study.evaluate import (
+from study.evaluation import metrics
+from study.evaluation.run import (
     FIELDS,
     EvalConfig,
     conditional_targets,
@@ -25,7 +26,6 @@ from study.evaluate import (
     run_world,
     targets,
 )
-from study.oracle import _counts
 from study.tasks import make_task
 
 N = 120  # 120 · p is an integer for p in {1/6, 1/2, 1}

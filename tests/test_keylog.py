@@ -221,9 +221,9 @@ def test_empty_file_and_missing_file(tmp_path):
 @pytest.mark.parametrize("log", sorted((Path(__file__).resolve().parents[1] / "participants" / "logs")
                                        .glob("*.jsonl")), ids=lambda p: p.stem)
 def test_shipped_pilot_logs_replay_to_their_recorded_results(tmp_path, log):
-    from study.dialogue import run_episodes
-    from study.robot import make_policy
+    from study.session.dialogue import run_episodes
     from study.tasks import make_task
+    from study.tasks.robot import make_policy
 
     kl = read_keylog(log)
     assert kl.header.participant in ("P11", "P12") and len(kl.header.seeds["episodes"]) == 4

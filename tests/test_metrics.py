@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from study import metrics
-from study.metrics import (
+from study.evaluation import metrics
+from study.evaluation.metrics import (
     belief_accuracy,
     consistent_share,
     distinct_classes,

@@ -2,7 +2,11 @@
 
 import matplotlib.colors as mcolors
 
-from study import evaluate, names, protocol, recording, report
+from study import names
+from study.analysis import report
+from study.evaluation import run as evaluate
+from study.recording import writer as recording
+from study.session import protocol
 
 
 def test_every_writer_uses_the_one_colour_and_name_of_each_method():

@@ -18,8 +18,8 @@ import pytest
 from participants.base import QueryPrompt
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study.errors import UserError
-from study.protocol import load_protocol, williams_orders
-from study.query_policy import (
+from study.session.protocol import load_protocol, williams_orders
+from study.session.query_policy import (
     POPULATION_COARSE_RATE,
     POPULATION_ERROR_RATE,
     BayesSource,
@@ -213,8 +213,8 @@ def test_episode_measures_by_hand():
 # ---- with the simulator (MuJoCo, no models) -----------------------------------------------------
 @pytest.mark.parametrize(("task_name", "pose"), [("fetch_tool", "far"), ("table_assembly", "high")])
 def test_bayes_policy_asks_no_useless_query_where_the_scripted_one_does(task_name, pose):
-    from study.dialogue import dialogue_steps
-    from study.query_policy import HUMAN_POSES
+    from study.session.dialogue import dialogue_steps
+    from study.session.query_policy import HUMAN_POSES
     from study.tasks import make_task
 
     task = make_task(task_name)
@@ -233,7 +233,7 @@ def test_bayes_policy_asks_no_useless_query_where_the_scripted_one_does(task_nam
 
 
 def test_bayes_policy_fetches_the_right_tool_in_two_steps_at_the_near_seat():
-    from study.dialogue import dialogue_steps
+    from study.session.dialogue import dialogue_steps
     from study.tasks import make_task
 
     task = make_task("fetch_tool")
@@ -276,8 +276,8 @@ def test_active_protocol():
 
 
 def test_existing_protocols_are_unchanged():
-    from study.query_policy import result_fields
-    from study.session import RESULT_FIELDS
+    from study.session.query_policy import result_fields
+    from study.session.runner import RESULT_FIELDS
 
     for name in ("pilot", "smoke"):
         p = load_protocol(ROOT / "protocols" / f"{name}.toml")
@@ -354,8 +354,8 @@ def tiny_models(tmp_path_factory) -> Path:
 
 
 def test_tiny_active_session(tiny_models, tmp_path):
-    from study.recording import read_entities
-    from study.session import run_study
+    from study.recording.writer import read_entities
+    from study.session.runner import run_study
 
     text = (ROOT / "protocols" / "active.toml").read_text()
     text = text.replace("episodes_per_task = 2 ", "episodes_per_task = 1 ").replace("particles = 32", "particles = 8")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.recording import (
+from study.recording.writer import (
     MEASURES,
     RecordingError,
     SessionRecording,

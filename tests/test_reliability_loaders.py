@@ -17,10 +17,15 @@ from torch import nn
 import leapt
 from leapt.dataset_io import DatasetError, load_dataset, save_dataset
 from leapt.train import CheckpointError, read_checkpoint, save_checkpoint
-from study import shipped
-from study.classifiers import Classifier, SmallCNN, checkpoint_path, load_stored_classifier
 from study.cli import main
 from study.errors import UserError
+from study.evaluation.classifiers import (
+    Classifier,
+    SmallCNN,
+    checkpoint_path,
+    load_stored_classifier,
+)
+from study.models import shipped
 
 TASK = "fetch_tool"
 
@@ -398,8 +403,8 @@ def test_outputs_of_our_own_are_accepted(tmp_path):
 
     from study.commands.evaluate import check_outputs
     from study.commands.train import check_out
-    from study.evaluate import FIELDS
-    from study.train_checks import write_checks
+    from study.evaluation.run import FIELDS
+    from study.models.checks import write_checks
 
     out, img = tmp_path / "o", tmp_path / "img"
     _foreign(out / "results.csv", (",".join(FIELDS) + "\n").encode())

@@ -20,7 +20,7 @@ from reliability_env import one_sentence
 
 from study import outputs
 from study.cli import main
-from study.recording import verify_recording
+from study.recording.writer import verify_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"
@@ -192,7 +192,7 @@ def test_full_disk_while_writing_results(finished, ckpt, tmp_path, capsys, monke
 
 
 def test_full_disk_while_writing_a_recording(finished, ckpt, tmp_path, capsys, monkeypatch):
-    from study.recording import SessionRecording
+    from study.recording.writer import SessionRecording
 
     out = tmp_path / "full_rrd"
     calls = {"n": 0}

@@ -13,8 +13,8 @@ import pytest
 from reliability_env import one_sentence
 from statsmodels.stats.anova import AnovaRM
 
+from study.analysis.stats import analyze, prepare, rm_anova
 from study.cli import main
-from study.stats import analyze, prepare, rm_anova
 
 
 def tidy(y: np.ndarray) -> pd.DataFrame:

@@ -12,9 +12,9 @@ import pytest
 from demo_results import write_demo_results
 from scipy import stats as sps
 
+from study.analysis.report import step_curves, write_report
 from study.cli import main
 from study.errors import UserError
-from study.report import step_curves, write_report
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ from types import SimpleNamespace
 import pytest
 
 from participants.scripted import ScriptedParams, ScriptedParticipant
-from study.dialogue import ROW_FIELDS, run_dialogue_episode
-from study.robot import FetchToolPolicy, TableAssemblyPolicy, make_policy
+from study.session.dialogue import ROW_FIELDS, run_dialogue_episode
 from study.tasks import make_task
+from study.tasks.robot import FetchToolPolicy, TableAssemblyPolicy, make_policy
 
 TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine",
          "blue_machine")

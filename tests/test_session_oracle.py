@@ -16,10 +16,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from oracle import _counts
 
 import leapt.live
-from study import metrics, session
-from study.oracle import _counts
+from study.evaluation import metrics
+from study.session import runner as session
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 120  # 120 · p is an integer for every belief these episodes reach (1/13 excepted: see below)

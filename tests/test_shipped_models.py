@@ -22,8 +22,8 @@ import torch
 from leapt.models.base import ModelConfig, config_read
 from leapt.presets import model_config
 from leapt.train import evaluate, read_checkpoint
-from study import shipped
 from study.cli import main
+from study.models import shipped
 from study.tasks import TASK_NAMES, make_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,7 +95,7 @@ def test_loaded_weights_are_the_trained_ones_rounded_to_bf16(env):
 
 
 def test_loaded_classifier_predicts_as_the_trained_one(env):
-    from study.classifiers import Classifier, checkpoint_path, render_set
+    from study.evaluation.classifiers import Classifier, checkpoint_path, render_set
 
     orig = Classifier.load(checkpoint_path(TASK, "world", env["ckpt"] / "classifiers"))
     clf = shipped.load_classifier(env["models"], TASK, "world")
@@ -257,7 +257,7 @@ def test_run_with_no_models_at_all_names_make_models(tmp_path, capsys):
 
 
 def test_a_raw_training_folder_is_accepted_and_checked_the_same_way(env, monkeypatch):
-    from study.models_store import load_classifier, load_task_models
+    from study.models.store import load_classifier, load_task_models
 
     models = load_task_models(TASK, ["leapt_gru"], _specs(), env["ckpt"], preset="pilot")
     assert set(models.models) == {"leapt_gru"} and models.perspective is not None

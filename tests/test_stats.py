@@ -1,4 +1,4 @@
-"""study.stats against published textbook values and against pingouin (independent code)."""
+"""study.analysis.stats against published textbook values and against pingouin (independent code)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
-from study import apa
+from study.analysis import apa
+from study.analysis.stats import adjust_p, analyze
 from study.cli import main
-from study.stats import adjust_p, analyze
 
 # Field, A. (2009). Discovering Statistics Using SPSS (3rd ed.), ch. 13, Bushtucker.dat:
 # retching times of 8 celebrities after eating four animals (same data in Field, Miles &

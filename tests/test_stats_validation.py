@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from study.analysis.stats import analyze, read_csv
 from study.cli import main
 from study.errors import UserError
-from study.stats import analyze, read_csv
 
 SRC = "results.csv"
 
@@ -161,7 +161,7 @@ def test_every_result_is_finite_json():
 
 
 def test_the_result_holds_figures_and_the_apa_sentences_are_added_by_presentation():
-    from study import apa
+    from study.analysis import apa
 
     res = run(table(good(n=8, k=4)))
     assert "apa" not in res.to_dict()

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from study import recording
 from study.cli import main
+from study.recording import writer as recording
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from study.classifiers import TrainConfig, checkpoint_path, train_classifier
 from study.collect import collect_dataset
-from study.protocol import METHODS
-from study.training import train_task_models
+from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
+from study.models.training import train_task_models
+from study.session.protocol import METHODS
 
 TASK = "fetch_tool"
 CLASSIFIER_SIZES = TrainConfig(n_train_per_class=12, n_test_per_class=4, epochs=2)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from study.errors import UserError
 from study.outputs import check_output_dir
-from study.protocol import MAX_SEED
+from study.session.protocol import MAX_SEED
 from study.tasks import TASK_NAMES
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `evaluate` sub-command."""
-    from study.evaluate import METHODS, TASKS
+    from study.evaluation.run import METHODS, TASKS
 
     p = sub.add_parser("evaluate", help="score the methods on test episodes (robot belief, visual PT, belief PT)",
                        description="Run test episodes under the paper's test conditions, score every method's "
@@ -45,7 +45,7 @@ def check_outputs(out: Path, figures: Path | None, force: bool = False) -> None:
     meta.json is ours, summary.md and the figures it lists."""
     import json
 
-    from study.evaluate import FIELDS
+    from study.evaluation.run import FIELDS
     from study.outputs import check_output_dir, check_output_file
 
     check_output_dir(out, "--out")
@@ -76,7 +76,7 @@ def check_outputs(out: Path, figures: Path | None, force: bool = False) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print the summary table."""
     from study.errors import UserError
-    from study.evaluate import TASKS, EvalConfig, evaluate
+    from study.evaluation.run import TASKS, EvalConfig, evaluate
 
     if args.episodes < 1 or args.particles < 1:
         raise UserError("--episodes and --particles must be at least 1")

@@ -45,7 +45,7 @@ def export(args: argparse.Namespace) -> int:
     """Export, then print the folder's size against the 40 MB limit (exit 1 above it)."""
     import torch
 
-    from study import shipped
+    from study.models import shipped
 
     torch.set_num_threads(1)
     tasks = _tasks(args.task)
@@ -60,7 +60,7 @@ def export(args: argparse.Namespace) -> int:
 
 
 def _print_size(out: Path) -> int:
-    from study import shipped
+    from study.models import shipped
 
     size = shipped.folder_bytes(out)
     limit = shipped.SIZE_LIMIT_BYTES
@@ -75,7 +75,7 @@ def verify(args: argparse.Namespace) -> int:
     """Load and check every shipped model; re-compute the held-out figures; print a table."""
     import torch
 
-    from study import shipped
+    from study.models import shipped
     from study.tasks import make_task
 
     torch.set_num_threads(1)
@@ -114,8 +114,8 @@ def verify(args: argparse.Namespace) -> int:
 
 def classifier_check(folder: Path, task: str, view: str, clf) -> tuple[float, float]:
     """(accuracy on the first renders of the classifier's held-out stream, the sidecar's accuracy)."""
-    from study import shipped
-    from study.classifiers import evaluate_accuracy, render_set
+    from study.evaluation.classifiers import evaluate_accuracy, render_set
+    from study.models import shipped
 
     side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
     x, y = render_set(task, view, shipped.CLASSIFIER_CHECK_PER_CLASS, int(side["heldout"]["render_seed"]))

@@ -14,10 +14,10 @@ from pathlib import Path
 from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
 from study import names
-from study.dialogue import run_dialogue_episode, session_episode_seed, write_rows
 from study.errors import UserError
 from study.outputs import check_output_file
-from study.protocol import MAX_EPISODES, MAX_SEED, id_problem
+from study.session.dialogue import run_dialogue_episode, session_episode_seed, write_rows
+from study.session.protocol import MAX_EPISODES, MAX_SEED, id_problem
 
 LIVE_TASKS = names.STUDY_TASKS
 
@@ -53,8 +53,8 @@ def protocol_checksum(path: Path | None) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the live session; returns the exit code."""
-    from study.robot import make_policy
     from study.tasks import make_task
+    from study.tasks.robot import make_policy
 
     if args.task not in LIVE_TASKS:
         raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(LIVE_TASKS)}")

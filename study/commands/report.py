@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from study.report import load_session, recording_problems, write_report
-from study.stats import PADJUST_METHODS
+from study.analysis.report import load_session, recording_problems, write_report
+from study.analysis.stats import PADJUST_METHODS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -44,9 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the study; print where the recordings and report are and how to open them."""
     from study.errors import UserError
-    from study.protocol import MAX_SEED
-    from study.recording import grpc_url, spawn_viewer, viewer_listening
-    from study.session import run_study
+    from study.recording.writer import grpc_url, spawn_viewer, viewer_listening
+    from study.session.protocol import MAX_SEED
+    from study.session.runner import run_study
 
     if not 1 <= args.jobs <= 256:
         raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if args.address is not None and args.executor != "ray":
         raise UserError(f"--address {args.address} needs --executor ray; add it or leave out --address")
     if args.executor == "ray":
-        from study.executors import require_ray
+        from study.session.executors import require_ray
 
         require_ray()
     stream = None

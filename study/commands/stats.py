@@ -7,10 +7,10 @@ import json
 import sys
 from pathlib import Path
 
-from study import apa
+from study.analysis import apa
+from study.analysis.stats import PADJUST_METHODS, SCHEMA, RMAnalysis, analyze, read_csv
 from study.errors import UserError
 from study.outputs import atomic_write, check_output_file
-from study.stats import PADJUST_METHODS, SCHEMA, RMAnalysis, analyze, read_csv
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from leapt.models import METHODS
-    from study.training import run_checks, train_task_models
+    from study.models.training import run_checks, train_task_models
 
     if args.epochs is not None and args.epochs <= 0:
         raise UserError(f"--epochs must be positive, got {args.epochs}")

@@ -19,9 +19,9 @@ import numpy as np
 
 from leapt.spec import ModalitySpec
 from participants.base import QueryPrompt
-from study.robot import RobotPolicy
 from study.tasks import scene
 from study.tasks.render import BatchRenderer
+from study.tasks.robot import RobotPolicy
 from study.tasks.vocab import Vocab
 
 CAMERAS = ("robot", "human", "world")
@@ -53,7 +53,7 @@ class CollectionPlan:
 
 @dataclass
 class TestPlan:
-    """One evaluation episode under the paper's test condition (study.evaluate): its reset
+    """One evaluation episode under the paper's test condition (study.evaluation.run): its reset
     options, the hidden state they set and how the robot acts (`Task.test_actor`)."""
 
     condition: str
@@ -277,7 +277,7 @@ class Task(ABC):
     # ---- what the study and the evaluation ask of a task -----------------------------------
     @classmethod
     def session_policy(cls, **params) -> RobotPolicy:
-        """The scripted robot of the study sessions (`study.robot.make_policy`), with its policy
+        """The scripted robot of the study sessions (`study.tasks.robot.make_policy`), with its policy
         parameters; a task without one is not a study task."""
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
 
@@ -285,7 +285,7 @@ class Task(ABC):
     @abstractmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
         """Evaluation episode ``episode`` under the paper's test condition, balanced over the
-        hidden states by ``episode`` (`study.evaluate.episode_plan` draws ``reset_seed``)."""
+        hidden states by ``episode`` (`study.evaluation.run.episode_plan` draws ``reset_seed``)."""
 
     @abstractmethod
     def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
@@ -294,13 +294,13 @@ class Task(ABC):
     #: the evaluation also scores per-stream belief accuracy (the False-Belief test's measure)
     belief_accuracy_measured: bool = False
 
-    #: training sizes of this task's evaluation classifiers (`study.classifiers.TrainConfig`
+    #: training sizes of this task's evaluation classifiers (`study.evaluation.classifiers.TrainConfig`
     #: fields over its defaults)
     classifier_settings: dict = {}
 
     @abstractmethod
     def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-        """One labelled example for the evaluation classifiers (`study.classifiers`): a fresh
+        """One labelled example for the evaluation classifiers (`study.evaluation.classifiers`): a fresh
         random state of class ``k`` and its "world" (task-complete) image, or for "ego" the view
         of an agent that can see the hidden thing; None when this draw does not show it."""
 

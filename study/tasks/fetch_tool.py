@@ -255,7 +255,7 @@ class FetchTool(Task):
         from the human's seat; half the episodes run the session policy (both question orders,
         sometimes after a silent first step as in the evaluation, 10 % random actions), half are
         random actions with queries at 75 % of steps."""
-        from study.robot import FetchToolPolicy
+        from study.tasks.robot import FetchToolPolicy
 
         options = {"instruction": index % len(TOOLS), "swap_roles": bool(rng.random() < 0.2),
                    "jitter": float(rng.choice([0.0, 0.05]))}
@@ -300,7 +300,7 @@ class FetchTool(Task):
     @classmethod
     def session_policy(cls, order=("colour", "type"), **params):
         """Ask colour or type (in ``order``) until the answers pin one tool, then fetch it."""
-        from study.robot import FetchToolPolicy
+        from study.tasks.robot import FetchToolPolicy
 
         if params:
             raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")

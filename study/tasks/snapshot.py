@@ -1,6 +1,6 @@
 """A plain-numpy snapshot of a task's MuJoCo world: geometry and cameras, for recordings.
 
-`study/recording.py` turns a snapshot into Rerun entities; keeping the MuJoCo side here means the
+`study/recording/writer.py` turns a snapshot into Rerun entities; keeping the MuJoCo side here means the
 recording module never touches MuJoCo and a snapshot can be tested (and pickled) on its own.
 """
 

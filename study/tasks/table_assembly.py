@@ -281,7 +281,7 @@ class TableAssembly(Task):
         side, the session policy with 10 % random table moves), half of those with the sides
         exchanged (the robot low on the near side, where the human sits at test, aligning by its
         own view while the high human cannot see); the other half random poses and actions."""
-        from study.robot import TableAssemblyPolicy
+        from study.tasks.robot import TableAssemblyPolicy
 
         b = BIN_CLASSES[index % len(BIN_CLASSES)]
 
@@ -327,7 +327,7 @@ class TableAssembly(Task):
     @classmethod
     def session_policy(cls, **params):
         """Ask "where", move the table towards the answer, push it down once it is aligned."""
-        from study.robot import TableAssemblyPolicy
+        from study.tasks.robot import TableAssemblyPolicy
 
         if params:
             raise ValueError(f"unknown table_assembly policy parameter(s): {sorted(params)}")

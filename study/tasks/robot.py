@@ -149,7 +149,7 @@ class TableAssemblyPolicy(RobotPolicy):
 
 def make_policy(task: Any, **params: Any) -> RobotPolicy:
     """The scripted session policy for ``task`` (a Task or its name), with policy parameters
-    (``policy = "scripted"`` may be given; information-gain policies: study.query_policy). Each
+    (``policy = "scripted"`` may be given; information-gain policies: study.session.query_policy). Each
     task states its own (`Task.session_policy`)."""
     from study.tasks import task_class
 
@@ -157,5 +157,5 @@ def make_policy(task: Any, **params: Any) -> RobotPolicy:
     params = dict(params)
     policy = params.pop("policy", "scripted")
     if policy != "scripted":
-        raise ValueError(f"policy {policy!r} reads a belief; build it with study.query_policy.session_policy")
+        raise ValueError(f"policy {policy!r} reads a belief; build it with study.session.query_policy.session_policy")
     return cls.session_policy(**params)

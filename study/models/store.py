@@ -1,6 +1,6 @@
 """The trained models a session, `evaluate` and the benches use: load them, never train them.
 
-By default they come from the shipped folder `models/pilot/` (see `study.shipped`). `--models
+By default they come from the shipped folder `models/pilot/` (see `study.models.shipped`). `--models
 DIR` points at another set: another shipped-format folder, or a raw training folder such as
 `checkpoints/` (`<task>/<method>.pt`, `classifiers/<task>_<view>.pt`). A missing, altered or
 stale model is a :class:`study.errors.UserError` whose one sentence names the command that
@@ -15,8 +15,8 @@ from pathlib import Path
 from torch import nn
 
 from leapt.train import CheckpointError, load_checkpoint
-from study import shipped
 from study.errors import UserError
+from study.models import shipped
 
 CHECKPOINTS = Path("checkpoints")  #: where `leapt-study train` writes (training checkpoints)
 DEFAULT_MODELS = shipped.DEFAULT_FOLDER  #: what run / evaluate / bench use unless told otherwise
@@ -89,7 +89,7 @@ def load_task_models(task: str, methods: list[str], specs, root: Path = DEFAULT_
 
 def load_classifier(task: str, view: str, root: Path = DEFAULT_MODELS):
     """The evaluation classifier of `task`/`view` from `root` (either format); never trains one."""
-    from study.classifiers import load_stored_classifier
+    from study.evaluation.classifiers import load_stored_classifier
 
     root = Path(root)
     check_folder(root)

@@ -32,7 +32,7 @@ from study.errors import UserError
 PADJUST_METHODS = ("bonf", "holm")
 MISSING_POLICIES = ("drop", "error")
 AGGREGATIONS = (None, "mean")
-SCHEMA = "leapt-study.stats/1"
+SCHEMA = "leapt-study.analysis.stats/1"
 
 
 # --------------------------------------------------------------------------- data classes
@@ -199,7 +199,7 @@ class RMAnalysis:
 
     def to_dict(self) -> dict[str, Any]:
         """Every figure under the stable keys documented in docs/STATS.md (the APA sentences
-        are presentation: `study.apa.lines` adds them where a command prints JSON)."""
+        are presentation: `study.analysis.apa.lines` adds them where a command prints JSON)."""
         prep = self.prepared
         df1, df2 = self.reported_df
         return {

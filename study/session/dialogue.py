@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from participants.base import Participant
-from study.robot import RobotPolicy
+from study.tasks.robot import RobotPolicy
 
 ROW_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "response_time",
               "honest_answer", "robot_action")

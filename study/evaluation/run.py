@@ -45,7 +45,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from study import metrics, names
+from study import names
+from study.evaluation import metrics
 from study.tasks import task_class
 from study.tasks.base import TestPlan
 
@@ -322,7 +323,7 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
 
     def make(task_name: str, task: Any) -> dict[str, MethodLike]:
         from leapt.live import LiveBelief
-        from study.models_store import load_task_models
+        from study.models.store import load_task_models
 
         times = checkpoint_times(EvalConfig(tasks=(task_name,), checkpoints=cfg.checkpoints))[task_name]
         models = load_task_models(task_name, list(cfg.methods), task.modality_specs(), cfg.checkpoints)
@@ -338,7 +339,7 @@ def stored_classifiers(cfg: EvalConfig) -> ClassifierFactory:
     """The task's world and ego classifiers (loaded only; a missing one is an error naming the fix)."""
 
     def make(task_name: str) -> dict[str, ClassifierLike]:
-        from study.models_store import load_classifier
+        from study.models.store import load_classifier
 
         return {v: load_classifier(task_name, v, cfg.checkpoints) for v in ("world", "ego")}
 
@@ -460,7 +461,7 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
         acc = last.groupby(["measure", "condition", "method"])["value"].mean().unstack()
         lines += [f"## False-Belief accuracy at the last step (t = {int(fb.step.max())})", "",
                   _md(acc[[m for m in cfg.methods if m in acc.columns]].reset_index()), ""]
-    from study.eval_targets import targets_markdown
+    from study.evaluation.targets import targets_markdown
 
     lines += ["## Targets of the science issue (this run)", "", targets_markdown([df]), ""]
     return "\n".join(lines)

@@ -25,10 +25,11 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats as sps  # noqa: E402
 
-from study import answers, apa, names  # noqa: E402
+from study import names  # noqa: E402
+from study.analysis import answers, apa
+from study.analysis.stats import RMAnalysis, analyze  # noqa: E402
 from study.errors import UserError  # noqa: E402
 from study.outputs import atomic_write, check_output_dir  # noqa: E402
-from study.stats import RMAnalysis, analyze  # noqa: E402
 
 TASKS, METHODS, DISPLAY = names.STUDY_TASKS, names.METHODS, names.DISPLAY
 TITLE = "LEAPT human study report"
@@ -371,7 +372,7 @@ def _task_blocks(df: pd.DataFrame, res: RMAnalysis, task: str, methods: list[str
 
 
 def _answer_blocks(df: pd.DataFrame, task: str, methods: list[str], dv_name: str) -> list[Block]:
-    """The DV by the participant's answer (study.answers); none for results without the dialogue."""
+    """The DV by the participant's answer (study.analysis.answers); none for results without the dialogue."""
     if not answers.has_dialogue(df):
         return []
     return [Block("heading", "By the participant's answer", level=3),
@@ -423,7 +424,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
 
 # --------------------------------------------------------------------------- query policies
 
-ROBOT_METHOD = names.ROBOT_ROWS  # rows of the robot's behaviour (study.query_policy)
+ROBOT_METHOD = names.ROBOT_ROWS  # rows of the robot's behaviour (study.session.query_policy)
 POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cannot see)"),
                    ("queries_asked", "queries asked"),
                    ("correct_action", "correct final action (share)"),

@@ -33,9 +33,9 @@ from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study import outputs
-from study.dialogue import DIALOGUE_FIELDS, dialogue_steps, exchange_columns
 from study.errors import Stopped, UserError
-from study.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
+from study.session.dialogue import DIALOGUE_FIELDS, dialogue_steps, exchange_columns
+from study.session.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
 
 RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
@@ -82,8 +82,8 @@ def dry_replay(protocol: Protocol) -> None:
     """Replay every key log against its task and the robot policy, without models, before any
     work: an unknown key, a key/symbol mismatch, a wrong query, a missing step, a header-only log
     or answers the session never asks for (`assert_consumed`) are refused up front."""
-    from study.robot import make_policy
     from study.tasks import make_task
+    from study.tasks.robot import make_policy
 
     logs = [(spec, t) for spec in protocol.participants if spec.kind == "keylog" for t in protocol.tasks]
     tasks: dict[str, object] = {}
@@ -159,7 +159,7 @@ _RESOURCES: dict[tuple, tuple] = {}  # per worker process: (task, methods, check
 def _task_resources(task, methods: tuple[str, ...], checkpoints: str) -> tuple:
     """A task's trained models and world classifier, loaded once per worker process (a worker
     runs several participants; the checkpoints do not change during a study)."""
-    from study.models_store import load_classifier, load_task_models
+    from study.models.store import load_classifier, load_task_models
 
     key = (task.name, methods, checkpoints)
     if key not in _RESOURCES:
@@ -177,7 +177,7 @@ def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict 
     posterior of what the participant has communicated (`truth.robot_belief`), and the share of
     human-belief samples consistent with it.
     """
-    from study import metrics
+    from study.evaluation import metrics
 
     k = len(truth.classes)
     target = truth.robot_belief
@@ -204,8 +204,8 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
 
     from leapt.live import LiveBelief
     from leapt.train import code_version
-    from study.query_policy import TaskDesign, result_fields
-    from study.recording import SessionRecording, dialog_entry, verify_recording
+    from study.recording.writer import SessionRecording, dialog_entry, verify_recording
+    from study.session.query_policy import TaskDesign, result_fields
     from study.tasks import make_task
     from study.tasks.snapshot import scene_snapshot
 
@@ -243,7 +243,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
             lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=bf16,
                                    resample_streams=task.static_hidden_state)
                      for m in protocol.methods}
-            # the query design (study.query_policy): policy conditions x episodes, the human's pose;
+            # the query design (study.session.query_policy): policy conditions x episodes, the human's pose;
             # without one: the task's scripted policy over the protocol's episodes, as always
             design = TaskDesign(protocol, task, lives, clf, job.checkpoints)
             fields = result_fields(protocol, RESULT_FIELDS + DIALOGUE_FIELDS)
@@ -429,7 +429,7 @@ def _clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
 
 def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
     from leapt.train import code_version
-    from study.query_policy import manifest_entries
+    from study.session.query_policy import manifest_entries
 
     return {
         "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,
@@ -451,8 +451,8 @@ def check_models(protocol: Protocol, models: Path) -> dict:
     """Load every model and world classifier the protocol needs from `models` (never trains);
     returns the weights' checksums per task. A missing or stale model is a one-sentence UserError
     naming `leapt-study train --preset P --task T` (or `make models`)."""
-    from study.models_store import load_classifier, load_task_models
-    from study.query_policy import needs_ego_classifier
+    from study.models.store import load_classifier, load_task_models
+    from study.session.query_policy import needs_ego_classifier
     from study.tasks import make_task
 
     checksums = {}
@@ -507,7 +507,7 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
 
     `executor` is "local" (a process pool of `jobs` workers) or "ray" (one Ray task per
     participant, on a local loopback cluster of `jobs` CPUs or the cluster at `address`; see
-    study.executors and docs/SCALE.md); both give byte-identical results.
+    study.session.executors and docs/SCALE.md); both give byte-identical results.
 
     `checkpoints` is the models folder (shipped format, or a raw training folder); `stream` a
     gRPC URL of a Rerun viewer that every participant's recording is also streamed to."""
@@ -543,7 +543,7 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
             if not job_list:
                 pass  # every participant finished earlier: no worker, no cluster
             elif executor == "ray":
-                from study.executors import run_on_ray
+                from study.session.executors import run_on_ray
 
                 summaries += run_on_ray(protocol, out, jobs, job_list, str(checkpoints), address, bar)
             elif jobs <= 1:
@@ -571,7 +571,7 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
               "rerun_s": sum(s.get("rerun_seconds", 0.0) for s in ran)}
     atomic_write(out / "timing.json", json.dumps(timing, indent=2) + "\n")
     if report:
-        from study.report import write_report
+        from study.analysis.report import write_report
 
         md, page = write_report(out)
         print(f"report: {md} and {page}")

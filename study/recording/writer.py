@@ -237,7 +237,7 @@ class SessionRecording:
         and ``human_views`` ([N,64,64,3] or None). ``kl[measure][m]`` is the method's KL at this
         step (missing entries are not logged). `dialog` (see :func:`dialog_entry`) is logged to
         ``/<task>/dialog`` when given. `session_time` (s) defaults to the recording's clock.
-        `decision` (a :class:`study.query_policy.Decision`, the choice that led to this step) logs
+        `decision` (a :class:`study.session.query_policy.Decision`, the choice that led to this step) logs
         each candidate query's gain to ``/<task>/robot/query_gain`` and the choice to the dialogue.
         """
         if self._closed:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from study.stats import RMAnalysis
+    from study.analysis.stats import RMAnalysis
 
 CONDITION_NAMES: dict[str, str] = {}
 

@@ -27,14 +27,14 @@ PARAM_RANGES: dict[str, tuple[float, float, bool]] = {
     "error_rate": (0.0, 1.0, False), "coarse_rate": (0.0, 1.0, False),
     "rt_median": (0.0, 3600.0, True), "rt_sigma": (0.0, 3.0, False), "rt_min": (0.0, 3600.0, False),
 }
-FETCH_QUERIES = ("colour", "type", "which")  # what the Fetch-Tool robot may ask (study.robot)
+FETCH_QUERIES = ("colour", "type", "which")  # what the Fetch-Tool robot may ask (study.tasks.robot)
 ROBOT_OPTIONS = {"fetch_tool": {"order", "policy", "query_cost", "belief"},
                  "table_assembly": {"policy", "query_cost", "belief"}}
-ROBOT_POLICIES = ("scripted", "information_gain")  # study.query_policy
+ROBOT_POLICIES = ("scripted", "information_gain")  # study.session.query_policy
 POLICY_ONLY = {"order": "scripted", "query_cost": "information_gain", "belief": "information_gain"}
 MAX_QUERY_COST = 100.0  # nats
 CONDITION_KEYS = {"id", "policy", "query_cost", "belief", "order"}
-#: Named human poses per task (study.query_policy.HUMAN_POSES gives their reset options).
+#: Named human poses per task (study.session.query_policy.HUMAN_POSES gives their reset options).
 TASK_POSES = {"fetch_tool": ("near", "far"), "table_assembly": ("low", "high")}
 MAX_SEED = 2**32 - 1
 MAX_EPISODES = 1000
@@ -169,8 +169,8 @@ class Protocol:
         return [self.tasks[(index + j) % k] for j in range(k)]
 
     def episode_seeds(self, participant: ParticipantSpec) -> list[int]:
-        """Task seeds of a participant's episodes (the key-log convention of study.dialogue)."""
-        from study.dialogue import session_episode_seed
+        """Task seeds of a participant's episodes (the key-log convention of study.session.dialogue)."""
+        from study.session.dialogue import session_episode_seed
 
         return [session_episode_seed(participant.seed, e) for e in range(self.episodes_per_task)]
 
@@ -291,7 +291,7 @@ def load_protocol(path: str | Path) -> Protocol:
 
 
 def _robot(c: _Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, Any]]:
-    """The robot policy options per task (see study.robot.make_policy), checked."""
+    """The robot policy options per task (see study.tasks.robot.make_policy), checked."""
     robot = c.get(raw, "robot", "", dict, required=False, default={})
     c.no_unknown(robot, {*STUDY_TASKS, "conditions"}, "robot")
     out: dict[str, dict[str, Any]] = {}
@@ -564,7 +564,7 @@ def _keylog_paths(c: _Checker, p: dict, where: str, tasks: tuple[str, ...], base
 
 
 def _unique_id(c, table: dict, where: str, seen: set[str], what: str) -> str:
-    """The `id` of `table`: a valid id (study.protocol.id_problem) not used before in `seen`."""
+    """The `id` of `table`: a valid id (study.session.protocol.id_problem) not used before in `seen`."""
     value = c.get(table, "id", where, str)
     if (problem := id_problem(value)) is not None:
         raise c.fail(f"{where}.id", problem.split("; ")[0], problem.split("; ")[1])

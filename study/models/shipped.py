@@ -275,8 +275,8 @@ def load_world(folder: Path, task: str, name: str, specs: list | None = None,
 
 
 def load_classifier(folder: Path, task: str, view: str):
-    """A shipped evaluation classifier (`study.classifiers.Classifier`), after every check."""
-    from study.classifiers import Classifier, SmallCNN
+    """A shipped evaluation classifier (`study.evaluation.classifiers.Classifier`), after every check."""
+    from study.evaluation.classifiers import Classifier, SmallCNN
     from study.tasks import task_class
 
     name = classifier_name(view)
@@ -356,8 +356,8 @@ def export_task(task: str, src: Path, out: Path, data: Path | None = None, dtype
     from leapt.models import ModelConfig
     from leapt.spec import ModalitySpec
     from leapt.train import CheckpointError, build_module, code_version, read_checkpoint
-    from study.classifiers import Classifier, SmallCNN
-    from study.classifiers import checkpoint_path as clf_path
+    from study.evaluation.classifiers import Classifier, SmallCNN
+    from study.evaluation.classifiers import checkpoint_path as clf_path
 
     if dtype not in ("bfloat16", "float32"):
         raise ShippedModelError(f"--dtype {dtype!r} is not supported; use bfloat16 or float32")

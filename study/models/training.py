@@ -79,8 +79,8 @@ def _classes_without_code(task: str, method: str, ds, out: Path) -> list[str]:
     """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty when the
     classifiers are missing: then nothing is re-seeded, and the check table says why)."""
     from leapt.train import load_checkpoint
-    from study.classifiers import Classifier, checkpoint_path
-    from study.train_checks import check_world_model
+    from study.evaluation.classifiers import Classifier, checkpoint_path
+    from study.models.checks import check_world_model
 
     try:
         clf = Classifier.load(checkpoint_path(task, "world", out.parent / "classifiers"))
@@ -105,14 +105,14 @@ def _record_attempt(out: Path, method: str, seed: int, lost: list[str]) -> None:
 
 def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None,
                ds=None) -> list:
-    """The check table of `task`'s trained models (study.train_checks), printed, written to
+    """The check table of `task`'s trained models (study.models.checks), printed, written to
     `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
     import sys
 
     from leapt.dataset_io import load_dataset
     from leapt.train import CheckpointError, load_checkpoint
-    from study.classifiers import Classifier, checkpoint_path
-    from study.train_checks import check_perspective, check_world_model, format_table, write_checks
+    from study.evaluation.classifiers import Classifier, checkpoint_path
+    from study.models.checks import check_perspective, check_world_model, format_table, write_checks
 
     root = classifiers if classifiers is not None else out.parent / "classifiers"
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-LIMIT = "bayes_limit"  # the exact-sampler row of study.evaluate
+LIMIT = "bayes_limit"  # the exact-sampler row of study.evaluation.run
 LEAPT = ("leapt_transformer", "leapt_gru")
 BASELINES = ("baseline_s", "baseline_d")
 GAP_TARGET = {"fetch_tool": 0.2, "table_assembly": 0.5, "false_belief": 0.2}
@@ -99,7 +99,7 @@ def kl_markdown(results: list[pd.DataFrame], methods: tuple[str, ...] = (*LEAPT,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m study.eval_targets results/evaluate_seed0/results.csv ...``: the target table."""
+    """``python -m study.evaluation.targets results/evaluate_seed0/results.csv ...``: the target table."""
     import argparse
 
     ap = argparse.ArgumentParser(description="The science issue's targets over one or more evaluations (one per training seed).")

@@ -36,7 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from study import names
-from study.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
+from study.tasks.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
 
 #: The population means the scripted participants are drawn around
 #: (participants.scripted.ScriptedParams.individual); the robot does not know each person's own.
@@ -296,7 +296,7 @@ def session_policy(task: Any, options: dict[str, Any], lives: dict[str, Any] | N
                    world_clf: Any = None, ego_clf: Any = None) -> RobotPolicy:
     """The robot policy of a session from its protocol options (`policy`, `belief`, `query_cost`,
     `order`); a method belief reads that method's LiveBelief in `lives` with both classifiers."""
-    from study.robot import make_policy
+    from study.tasks.robot import make_policy
 
     opts = dict(options)
     policy = opts.pop("policy", "scripted")
@@ -378,7 +378,7 @@ class TaskDesign:
                 if self._ego is None:
                     from pathlib import Path
 
-                    from study.models_store import load_classifier
+                    from study.models.store import load_classifier
 
                     self._ego = load_classifier(self.task.name, "ego", Path(self.checkpoints or "models/pilot"))
                 ego = self._ego

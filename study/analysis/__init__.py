@@ -1,0 +1,1 @@
+"""Statistics, APA formatting and the human-study report."""

@@ -1,0 +1,1 @@
+"""The evaluation: test plans, targets, classifiers (the instrument), metrics and figures."""

@@ -1,0 +1,1 @@
+"""The trained models: training, the checks after it, the shipped format and the model store a session reads."""

@@ -1,0 +1,1 @@
+"""The Rerun recording of a session (the only package that imports rerun)."""
