@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.live import LiveBelief  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
-from leapt.presets import model_config  # noqa: E402
 from leapt.train import build_module  # noqa: E402
+from study.tasks import model_config  # noqa: E402
 
 
 def dataset(task: str):

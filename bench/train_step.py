@@ -25,8 +25,8 @@ from leapt.data import to_batch  # noqa: E402
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
 from leapt.nets import native_bf16  # noqa: E402
-from leapt.presets import model_config  # noqa: E402
 from leapt.train import build_module  # noqa: E402
+from study.tasks import model_config  # noqa: E402
 
 
 def dataset(task: str, T: int):

@@ -23,8 +23,8 @@ import torch  # noqa: E402
 from leapt.data import split_episodes  # noqa: E402
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
-from leapt.presets import model_config, train_preset  # noqa: E402
 from leapt.train import read_checkpoint, train  # noqa: E402
+from study.tasks import model_config, train_preset  # noqa: E402
 
 
 def steps_for(preset, n_train: int, method: str) -> int:

@@ -13,13 +13,12 @@ import numpy as np
 from tqdm import tqdm
 
 from leapt.dataset_io import Dataset, save_dataset
-from leapt.presets import train_preset
 from leapt.train import code_version
-from study.tasks import make_task
+from study.tasks import make_task, train_preset
 
 
 def default_episodes(task_name: str) -> int:
-    """The dataset size of the `pilot` preset (leapt.presets), chosen by measurement
+    """The dataset size of the `pilot` preset (the task's, study.tasks), chosen by measurement
     (docs/MODELS.md): the paper's sizes cannot balance the hidden state and the dialogue (90
     Fetch-Tool training episodes held 5 white tables)."""
     return train_preset(task_name, "pilot").episodes

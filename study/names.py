@@ -1,21 +1,27 @@
-"""The names and colours of the project's methods and tasks, declared once.
+"""The names and colours of the project's methods and measures, declared once.
 
 Every writer (Rerun recordings, evaluation figures, the report) takes a method's display name and
-colour from here, so LEAPT-Transformer is the same orange everywhere.
+colour from here, so LEAPT-Transformer is the same orange everywhere. Tasks declare their own
+display name and colour (`study.tasks`: the registry names them); :func:`display` serves both.
 """
 
 from __future__ import annotations
 
 METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
-TASKS: tuple[str, ...] = ("fetch_tool", "table_assembly", "false_belief")  # the simulated tasks
-STUDY_TASKS: tuple[str, ...] = ("fetch_tool", "table_assembly")  # the two human-study tasks
-
 DISPLAY: dict[str, str] = {
     "leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
     "baseline_s": "Baseline-S", "baseline_d": "Baseline-D",
-    "fetch_tool": "Fetch-Tool", "table_assembly": "Table-Assembly", "false_belief": "False-Belief",
     "human_belief_kl": "human-belief KL", "robot_belief_kl": "robot-belief KL",
 }
+
+
+def display(name: str) -> str:
+    """The display name of a method, measure or registered task (`name` itself for anything else)."""
+    if name in DISPLAY:
+        return DISPLAY[name]
+    from study.tasks import REGISTRY, task_class
+
+    return task_class(name).display_name if name in REGISTRY else name
 
 #: RGB per method: the LEAPT models in oranges, the baselines in blues.
 METHOD_RGB: dict[str, tuple[int, int, int]] = {

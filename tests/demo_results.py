@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.analysis.report import COLUMNS, METHODS, TASKS
+from study.analysis.report import COLUMNS, METHODS
+
+TASKS = ("fetch_tool", "table_assembly")  # the two study tasks
 
 
 def write_demo_results(folder: str | Path, seed: int = 0, n_participants: int = 12,

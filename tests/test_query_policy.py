@@ -23,8 +23,7 @@ from study.session.query_policy import (
     POPULATION_COARSE_RATE,
     POPULATION_ERROR_RATE,
     BayesSource,
-    FetchToolIGPolicy,
-    TableAssemblyIGPolicy,
+    InformationGainPolicy,
     answer_model,
     entropy,
     episode_measures,
@@ -39,16 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 # ---- light stand-ins for a task and a step (no MuJoCo) ------------------------------------------
-@dataclass
-class FakeTask:
-    name: str
-    T: int
-    vocab: object
-    label_classes: tuple
-
-
-FETCH = FakeTask("fetch_tool", FetchTool.T, FetchTool.vocab, TOOLS)
-TABLE = FakeTask("table_assembly", TableAssembly.T, TableAssembly.vocab, BIN_CLASSES)
+# The task classes without their MuJoCo worlds: what the policies read is declared on the class.
+FETCH = FetchTool.__new__(FetchTool)
+TABLE = TableAssembly.__new__(TableAssembly)
 
 
 @dataclass
@@ -69,8 +61,8 @@ def step(belief, visible: bool, t: int = 0) -> FakeStep:
     return FakeStep(t, FakeTruth(np.asarray(belief, float), {"human": visible}))
 
 
-def model(task: FakeTask, query: str, e: float = 0.0, c: float = 0.0):
-    pol = (FetchToolIGPolicy if task is FETCH else TableAssemblyIGPolicy)(task, BayesSource(), 0.0, e, c)
+def model(task: FetchTool | TableAssembly, query: str, e: float = 0.0, c: float = 0.0):
+    pol = InformationGainPolicy(task, BayesSource(), 0.0, e, c)
     lik, blind = pol.models[query]
     return lik, blind
 
@@ -169,7 +161,7 @@ def test_kappa_visibility():
 
 # ---- the policies' choices ----------------------------------------------------------------------
 def test_fetch_policy_asks_which_when_seen_and_fetches_when_not():
-    pol = FetchToolIGPolicy(FETCH, BayesSource(), query_cost=0.2)
+    pol = InformationGainPolicy(FETCH, BayesSource(), query_cost=0.2)
     assert pol.act(step(UNIFORM6, True)) == ("idle", "which")
     assert pol.last_decision.gains["which"] > pol.last_decision.gains["colour"] > pol.last_decision.gains["type"]
     pol.reset()
@@ -184,13 +176,13 @@ def test_fetch_policy_asks_which_when_seen_and_fetches_when_not():
 def test_fetch_policy_cost_decides():
     b = np.zeros(6)
     b[[TOOLS.index("red_machine"), TOOLS.index("blue_machine")]] = 0.5
-    cheap, dear = (FetchToolIGPolicy(FETCH, BayesSource(), query_cost=c) for c in (0.1, 0.8))
+    cheap, dear = (InformationGainPolicy(FETCH, BayesSource(), query_cost=c) for c in (0.1, 0.8))
     assert cheap.act(step(b, True))[1] in ("which", "colour")  # each tells ~log 2 = 0.69 nats
     assert dear.act(step(b, True)) == ("fetch:red_machine", "none")
 
 
 def test_table_policy_moves_pushes_and_asks():
-    pol = TableAssemblyIGPolicy(TABLE, BayesSource(), query_cost=0.2)
+    pol = InformationGainPolicy(TABLE, BayesSource(), query_cost=0.2)
     assert pol.act(step(np.eye(7)[BIN_CLASSES.index("right_medium")], True)) == ("table_right", "none")
     assert pol.act(step(np.eye(7)[BIN_CLASSES.index("left_small")], True)) == ("table_left", "none")
     spread = np.array([3, 2, 1, 1, 1, 2, 3]) / 13
@@ -203,10 +195,10 @@ def test_table_policy_moves_pushes_and_asks():
 def test_episode_measures_by_hand():
     ex = [(None, None, "nothing"), ("colour", "idle", "nothing"), ("which", "idle", "tool:red_machine"),
           ("none", "fetch:red_machine", "nothing"), ("none", "idle", "nothing"), ("none", "idle", "nothing")]
-    m = episode_measures("fetch_tool", ex, {"fetched": "red_machine", "instruction": "red_machine"}, 5)
+    m = episode_measures(FetchTool, ex, {"fetched": "red_machine", "instruction": "red_machine"})
     assert m == {"queries_asked": 2.0, "useless_queries": 1.0, "steps_to_act": 3.0, "correct_action": 1.0}
     ex = [(None, None, "nothing")] + [("where", "idle", "cannot_see")] * 9
-    m = episode_measures("table_assembly", ex, {"assembled": False}, 10)
+    m = episode_measures(TableAssembly, ex, {"assembled": False})
     assert m == {"queries_asked": 9.0, "useless_queries": 9.0, "steps_to_act": 10.0, "correct_action": 0.0}
 
 
@@ -214,7 +206,6 @@ def test_episode_measures_by_hand():
 @pytest.mark.parametrize(("task_name", "pose"), [("fetch_tool", "far"), ("table_assembly", "high")])
 def test_bayes_policy_asks_no_useless_query_where_the_scripted_one_does(task_name, pose):
     from study.session.dialogue import dialogue_steps
-    from study.session.query_policy import HUMAN_POSES
     from study.tasks import make_task
 
     task = make_task(task_name)
@@ -223,10 +214,10 @@ def test_bayes_policy_asks_no_useless_query_where_the_scripted_one_does(task_nam
         useless = {}
         for name, opts in (("scripted", {}), ("bayes", {"policy": "information_gain", "belief": "bayes"})):
             pol = session_policy(task, opts)
-            steps = list(dialogue_steps(task, pol, person, 0, 5, options=HUMAN_POSES[task_name][pose]))
+            steps = list(dialogue_steps(task, pol, person, 0, 5, options=task.human_poses[pose]))
             assert not steps[0].step.truth.visible["human"]
             ex = [(d.query, d.action, d.step.message) for d in steps]
-            useless[name] = episode_measures(task_name, ex, steps[-1].step.truth.state, task.T)["useless_queries"]
+            useless[name] = episode_measures(task, ex, steps[-1].step.truth.state)["useless_queries"]
         assert useless == {"scripted": task.T - 1, "bayes": 0.0}
     finally:
         task.close()

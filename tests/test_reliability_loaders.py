@@ -232,7 +232,7 @@ def _shipped_folder(t):
 
 def _world_sidecar(**changes):
     """A signed sidecar of the code's current model, with `changes` (None removes a field)."""
-    from leapt.presets import model_config
+    from study.tasks import model_config
 
     side = {"kind": "world_model", "method": "leapt_transformer", "preset": "pilot", "preset_settings": {},
             "config": model_config(TASK).to_dict(), "specs": [], "leapt_version": leapt.__version__,

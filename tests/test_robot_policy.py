@@ -9,7 +9,9 @@ import pytest
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study.session.dialogue import ROW_FIELDS, run_dialogue_episode
 from study.tasks import make_task
-from study.tasks.robot import FetchToolPolicy, TableAssemblyPolicy, make_policy
+from study.tasks.fetch_tool_policy import FetchToolPolicy
+from study.tasks.robot import make_policy
+from study.tasks.table_assembly_policy import TableAssemblyPolicy
 
 TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine",
          "blue_machine")

@@ -20,11 +20,10 @@ import pytest
 import torch
 
 from leapt.models.base import ModelConfig, config_read
-from leapt.presets import model_config
 from leapt.train import evaluate, read_checkpoint
 from study.cli import main
 from study.models import shipped
-from study.tasks import TASK_NAMES, make_task
+from study.tasks import TASK_NAMES, make_task, model_config
 
 ROOT = Path(__file__).resolve().parents[1]
 PILOT = ROOT / "models" / "pilot"
@@ -162,10 +161,10 @@ def test_a_consistently_replaced_weights_file_still_fails_its_content_check(copy
 
 
 def test_changed_model_config_makes_them_stale_naming_make_models(env, monkeypatch):
-    import leapt.presets
+    import study.tasks
 
-    real = leapt.presets.model_config
-    monkeypatch.setattr(leapt.presets, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "hidden": 96,
+    real = study.tasks.model_config
+    monkeypatch.setattr(study.tasks, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "hidden": 96,
                                                                                        "channels": tuple(real(task).channels)}))
     with pytest.raises(shipped.ShippedModelError) as err:
         shipped.load_world(env["models"], TASK, "leapt_transformer", _specs())
@@ -176,10 +175,10 @@ def test_changed_model_config_makes_them_stale_naming_make_models(env, monkeypat
 
 
 def test_a_leapt_only_setting_leaves_the_baselines_and_d_chi_current(env, monkeypatch):
-    import leapt.presets
+    import study.tasks
 
-    real = leapt.presets.model_config
-    monkeypatch.setattr(leapt.presets, "model_config",
+    real = study.tasks.model_config
+    monkeypatch.setattr(study.tasks, "model_config",
                         lambda task: replace(real(task), entropy_bonus=real(task).entropy_bonus + 1.0))
     for name in ("baseline_s", "baseline_d", "perspective"):
         shipped.load_world(env["models"], TASK, name, _specs())
@@ -262,10 +261,10 @@ def test_a_raw_training_folder_is_accepted_and_checked_the_same_way(env, monkeyp
     models = load_task_models(TASK, ["leapt_gru"], _specs(), env["ckpt"], preset="pilot")
     assert set(models.models) == {"leapt_gru"} and models.perspective is not None
     assert load_classifier(TASK, "ego", env["ckpt"]).view == "ego"
-    import leapt.presets
+    import study.tasks
 
-    real = leapt.presets.model_config
-    monkeypatch.setattr(leapt.presets, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "s_dim": 8,
+    real = study.tasks.model_config
+    monkeypatch.setattr(study.tasks, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "s_dim": 8,
                                                                                        "channels": tuple(real(task).channels)}))
     from study.errors import UserError
 

@@ -7,8 +7,9 @@ from synthetic import make_dataset
 
 from leapt.data import EpisodeBatches, split_episodes
 from leapt.models import ModelConfig
-from leapt.presets import TrainPreset, model_config, train_preset
+from leapt.presets import TrainPreset
 from leapt.train import read_checkpoint, train
+from study.tasks import model_config, train_preset
 
 TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
 

@@ -31,7 +31,7 @@ from study.analysis.stats import RMAnalysis, analyze  # noqa: E402
 from study.errors import UserError  # noqa: E402
 from study.outputs import atomic_write, check_output_dir  # noqa: E402
 
-TASKS, METHODS, DISPLAY = names.STUDY_TASKS, names.METHODS, names.DISPLAY
+METHODS, display = names.METHODS, names.display
 TITLE = "LEAPT human study report"
 COLUMNS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 CURVE_MEASURES = ("human_belief_kl", "robot_belief_kl")
@@ -222,8 +222,8 @@ def box_figure(res: RMAnalysis, title: str, ylabel: str) -> bytes:
     for j in range(len(conds)):
         ax.scatter(xs[:, j], wide.iloc[:, j], s=14, color=names.hex_colour(conds[j], j), zorder=2)
     _brackets(ax, res, conds, float(np.nanmax(wide.to_numpy())), float(np.ptp(wide.to_numpy())))
-    ax.set_xticks(range(len(conds)), [DISPLAY.get(c, c) for c in conds])
-    ax.set_ylabel(f"{DISPLAY.get(ylabel, ylabel)} (participant mean)")
+    ax.set_xticks(range(len(conds)), [display(c) for c in conds])
+    ax.set_ylabel(f"{display(ylabel)} (participant mean)")
     ax.set_title(title)
     return _png(fig)
 
@@ -253,11 +253,11 @@ def curve_figure(df: pd.DataFrame, task: str, methods: list[str], title: str) ->
         for j, m in enumerate(methods):
             c = cur[cur["method"] == m].sort_values("step")
             color = names.hex_colour(m, j)
-            ax.plot(c["step"], c["mean"], color=color, label=DISPLAY.get(m, m))
+            ax.plot(c["step"], c["mean"], color=color, label=display(m))
             ax.fill_between(c["step"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
         ax.set_xlabel("step")
-        ax.set_ylabel(DISPLAY.get(meas, meas))
-        ax.set_title(f"{title}: {DISPLAY.get(meas, meas)}")
+        ax.set_ylabel(display(meas))
+        ax.set_title(f"{title}: {display(meas)}")
     axes[0][0].legend(fontsize=8)
     return _png(fig)
 
@@ -296,14 +296,14 @@ def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) ->
     """Design, counterbalancing and participants."""
     orders: dict[str, int] = {}
     for p in session["participants"]:
-        key = " → ".join(DISPLAY.get(t, t) for t in p["task_order"])
+        key = " → ".join(display(t) for t in p["task_order"])
         orders[key] = orders.get(key, 0) + 1
     kinds = pd.Series([p["kind"] for p in session["participants"]]).value_counts()
     return [
         Block("heading", "Design and counterbalancing"),
         Block("para", f"Within-subject design: {len(session['participants'])} participants × "
               f"{len(session['tasks'])} tasks × {len(methods)} methods "
-              f"({', '.join(DISPLAY.get(m, m) for m in methods)}), "
+              f"({', '.join(display(m) for m in methods)}), "
               f"{session['episodes_per_task']} episode(s) per task and method. Dependent "
               f"variable: {session['dv']} (KL between predicted and actual human belief), "
               "averaged over episodes and steps per participant, task and method. Protocol "
@@ -348,17 +348,17 @@ def _recording_blocks(session: dict[str, Any], folder: Path) -> list[Block]:
 def _task_blocks(df: pd.DataFrame, res: RMAnalysis, task: str, methods: list[str],
                  dv_name: str) -> list[Block]:
     """Descriptives, omnibus, sphericity, post-hocs and figures of one task."""
-    title = DISPLAY.get(task, task)
+    title = display(task)
     blocks = [
         Block("heading", title),
         Block("heading", "Descriptives", level=3),
-        Block("table", headers=apa.DESCRIPTIVE_HEADERS, rows=apa.descriptive_rows(res, DISPLAY)),
+        Block("table", headers=apa.DESCRIPTIVE_HEADERS, rows=apa.descriptive_rows(res, names.DISPLAY)),
         Block("heading", "Repeated-measures ANOVA", level=3),
         Block("para", f"{title}: {apa.omnibus_line(res)}."),
         Block("para", f"Sphericity: {apa.sphericity_line(res)}"),
         *(Block("para", f"Note: {n}") for n in res.prepared.notes),
         Block("heading", f"Post-hoc paired t-tests ({res.padjust}-adjusted, α = .05)", level=3),
-        Block("table", headers=apa.POSTHOC_HEADERS, rows=apa.posthoc_rows(res, DISPLAY)),
+        Block("table", headers=apa.POSTHOC_HEADERS, rows=apa.posthoc_rows(res, names.DISPLAY)),
         Block("para", f"Non-parametric check: Friedman {apa.friedman_line(res)}."),
         Block("image", f"{title}: participant means per method (lines join each participant; "
               "brackets mark adjusted p < .05)", png=box_figure(res, title, dv_name),
@@ -378,7 +378,7 @@ def _answer_blocks(df: pd.DataFrame, task: str, methods: list[str], dv_name: str
     return [Block("heading", "By the participant's answer", level=3),
             Block("para", f"Mean {dv_name} per step, by what the participant had just answered "
                   "(descriptive; steps are not independent)."),
-            Block("table", headers=["Step", "Steps", *(DISPLAY.get(m, m) for m in methods)],
+            Block("table", headers=["Step", "Steps", *(display(m) for m in methods)],
                   rows=answers.by_answer(df, task, dv_name, methods))]
 
 
@@ -409,12 +409,12 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
             results[t] = str(err)
     blocks = [Block("heading", "Summary"),
               Block("table", headers=["Task", "Omnibus (repeated-measures ANOVA)", "Sphericity"],
-                    rows=[[DISPLAY.get(t, t), apa.omnibus_line(r), _verdict(r)] if not isinstance(r, str)
-                          else [DISPLAY.get(t, t), f"not analysed: {r}", "—"] for t, r in results.items()])]
+                    rows=[[display(t), apa.omnibus_line(r), _verdict(r)] if not isinstance(r, str)
+                          else [display(t), f"not analysed: {r}", "—"] for t, r in results.items()])]
     blocks += _design_blocks(session, methods, folder)
     for task, res in results.items():
         if isinstance(res, str):
-            blocks += [Block("heading", DISPLAY.get(task, task)), Block("para", f"Not analysed: {res}")]
+            blocks += [Block("heading", display(task)), Block("para", f"Not analysed: {res}")]
         else:
             blocks += _task_blocks(df, res, task, methods, session["dv"])
         blocks += _answer_blocks(df, task, methods, session["dv"])
@@ -527,7 +527,7 @@ def query_policy_blocks(df: pd.DataFrame, session: dict[str, Any], methods: list
     roles = _condition_roles(session)
     robot = df[df["method"] == ROBOT_METHOD]
     for task in session["tasks"]:
-        title = DISPLAY.get(task, task)
+        title = display(task)
         blocks.append(Block("heading", f"{title}: query policies"))
         sub = robot[robot["task"] == task]
         if sub.empty:
@@ -556,10 +556,10 @@ def query_policy_blocks(df: pd.DataFrame, session: dict[str, Any], methods: list
             try:
                 res = policy_analysis(df, task, "final_robot_belief_kl", conditions, source, padjust, method=m)
             except UserError as err:
-                lines.append([DISPLAY.get(m, m), f"not analysed: {err}", ""])
+                lines.append([display(m), f"not analysed: {err}", ""])
                 continue
             means = ", ".join(f"{d.condition} {apa.num(d.mean, 3)}" for d in res.descriptives)
-            lines.append([DISPLAY.get(m, m), means, apa.omnibus_line(res)])
+            lines.append([display(m), means, apa.omnibus_line(res)])
         blocks += [Block("heading", f"{title}: final robot-belief KL by policy, per method", level=3),
                    Block("table", headers=["Method", "M per condition", "Policy effect (RM-ANOVA)"], rows=lines)]
         targets = _target_rows(df, task, conditions, results, roles)

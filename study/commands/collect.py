@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "frames, poses, dialogue and ground-truth beliefs (compressed, with a manifest).")
     p.add_argument("--task", required=True, choices=TASK_NAMES, help="which task")
     p.add_argument("--episodes", type=int, default=None,
-                   help="number of episodes (default: the pilot preset's size, in leapt/presets.py)")
+                   help="number of episodes (default: the size of the task's pilot preset)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", default=None, help="output folder (default data/<task>)")
     p.set_defaults(func=run)

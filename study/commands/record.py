@@ -13,20 +13,17 @@ from pathlib import Path
 
 from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
-from study import names
 from study.errors import UserError
 from study.outputs import check_output_file
 from study.session.dialogue import run_dialogue_episode, session_episode_seed, write_rows
 from study.session.protocol import MAX_EPISODES, MAX_SEED, id_problem
-
-LIVE_TASKS = names.STUDY_TASKS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the `record` sub-command."""
     p = subparsers.add_parser("record", help="answer the robot live at the keyboard; save a key log",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, help=f"the task to run: one of {', '.join(LIVE_TASKS)}")
+    p.add_argument("--task", required=True, help="the study task to run (fetch_tool, table_assembly, or any registered study task)")
     p.add_argument("--participant", required=True, help="participant id written into the log, e.g. P11")
     p.add_argument("--out", required=True, type=Path, help="key-log file to write (.jsonl)")
     p.add_argument("--episodes", type=int, default=4, help="episodes to run (default 4)")
@@ -53,11 +50,11 @@ def protocol_checksum(path: Path | None) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the live session; returns the exit code."""
-    from study.tasks import make_task
+    from study.tasks import make_task, study_task_names
     from study.tasks.robot import make_policy
 
-    if args.task not in LIVE_TASKS:
-        raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(LIVE_TASKS)}")
+    if args.task not in study_task_names():
+        raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(study_task_names())}")
     if not 1 <= args.episodes <= MAX_EPISODES:
         raise UserError(f"--episodes must be within 1..{MAX_EPISODES}, got {args.episodes}")
     if not 0 <= args.seed <= MAX_SEED:

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from study.outputs import atomic_write
-from study.tasks import TASK_NAMES, Task, make_task, task_class
+from study.tasks import Task, make_task, task_class, task_names
 
 VIEWS = ("world", "ego")
 FORMAT_VERSION = 1
@@ -37,8 +37,8 @@ TARGET_ACCURACY = 0.99  # SPEC §5: the instrument must be at least this accurat
 # ---- rendering labelled examples (each task draws its own: `Task.labelled_view`) ---------
 def check_task_view(task_name: str, view: str) -> None:
     """ValueError naming the valid choices for an unknown task or view."""
-    if task_name not in TASK_NAMES:
-        raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASK_NAMES)}")
+    if task_name not in task_names():
+        raise ValueError(f"unknown task {task_name!r}; expected one of {list(task_names())}")
     if view not in VIEWS:
         raise ValueError(f"unknown view {view!r}; expected one of {list(VIEWS)}")
 
@@ -59,7 +59,7 @@ def render_set(task_name: str, view: str, n_per_class: int, seed: int,
     check_task_view(task_name, view)
     own = task is None
     task = task or make_task(task_name)
-    rng = np.random.default_rng(np.random.SeedSequence([seed, TASK_NAMES.index(task_name), VIEWS.index(view)]))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, task_names().index(task_name), VIEWS.index(view)]))
     images, labels = [], []
     try:
         for _ in range(n_per_class):

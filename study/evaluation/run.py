@@ -47,10 +47,11 @@ import numpy as np
 
 from study import names
 from study.evaluation import metrics
-from study.tasks import task_class
+from study.tasks import TASK_NAMES, task_class, task_names
 from study.tasks.base import TestPlan
 
-TASKS, METHODS = names.TASKS, names.METHODS
+METHODS = names.METHODS
+TASKS = TASK_NAMES  # the project's tasks (the default of an evaluation)
 FIELDS = ("task", "condition", "method", "episode", "step", "measure", "value")
 KL_MEASURES = ("robot_belief", "visual_pt", "belief_pt")
 EXTRA_KL = ("belief_pt_true", "belief_pt_cond")
@@ -109,9 +110,9 @@ class EvalConfig:
 # ---- test conditions ------------------------------------------------------------------------
 def episode_plan(task_name: str, episode: int, seed: int) -> TestPlan:
     """The paper's test condition for `episode` (balanced over the hidden states by the task)."""
-    if task_name not in TASKS:
-        raise ValueError(f"unknown task {task_name!r}; expected one of {list(TASKS)}")
-    reset_seed = int(np.random.SeedSequence([seed, 1000 + TASKS.index(task_name), episode]).generate_state(1)[0])
+    if task_name not in task_names():
+        raise ValueError(f"unknown task {task_name!r}; expected one of {list(task_names())}")
+    reset_seed = int(np.random.SeedSequence([seed, 1000 + task_names().index(task_name), episode]).generate_state(1)[0])
     return task_class(task_name).test_plan(episode, reset_seed)
 
 
@@ -281,7 +282,7 @@ def evaluate_episode(task: Any, scratch: Any, plan: TestPlan, episode: int, meth
             row(INSTRUMENT, t, "ego_accuracy", float(classifiers["ego"].predict(rec.step.images["human"][None])[0] == tr.label))
     for i, (m, lb) in enumerate(methods.items()):
         t0 = time.perf_counter()
-        lb.reset(seed=int(np.random.SeedSequence([seed, TASKS.index(name), episode, i]).generate_state(1)[0]))
+        lb.reset(seed=int(np.random.SeedSequence([seed, task_names().index(name), episode, i]).generate_state(1)[0]))
         for t, (rec, hyp) in enumerate(zip(records, hyps, strict=True)):
             tr = rec.step.truth
             hears = None if human_inputs == "task" else human_inputs == "dialogue"
@@ -514,7 +515,7 @@ def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
     """The paper's figure: rows robot belief / visual PT / belief PT, columns tasks, a line per method."""
     import matplotlib.pyplot as plt
 
-    tasks = [t for t in TASKS if t in set(df.task)]
+    tasks = [t for t in task_names() if t in set(df.task)]
     fig, axes = plt.subplots(3, len(tasks), figsize=(4.2 * len(tasks), 9), squeeze=False)
     for j, task in enumerate(tasks):
         for i, measure in enumerate(KL_MEASURES):

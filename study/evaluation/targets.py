@@ -20,7 +20,6 @@ import pandas as pd
 LIMIT = "bayes_limit"  # the exact-sampler row of study.evaluation.run
 LEAPT = ("leapt_transformer", "leapt_gru")
 BASELINES = ("baseline_s", "baseline_d")
-GAP_TARGET = {"fetch_tool": 0.2, "table_assembly": 0.5, "false_belief": 0.2}
 WIN_TARGET = 0.8
 FB_LEAPT, FB_BASELINE = 0.95, 0.6
 
@@ -43,16 +42,25 @@ def target_figures(df: pd.DataFrame) -> dict[str, float]:
                 out[f"{task}/wins"] = float(wins.mean())
     fb = df[(df.measure == "fb_cond_accuracy")]
     if len(fb):
-        last = fb[fb.step == fb.step.max()]
-        for (cond, m), g in last.groupby(["condition", "method"]):
-            out[f"false_belief/fb/{cond}/{m}"] = float(g.value.mean())
+        for task, per_task in fb.groupby("task"):
+            last = per_task[per_task.step == per_task.step.max()]
+            for (cond, m), g in last.groupby(["condition", "method"]):
+                out[f"{task}/fb/{cond}/{m}"] = float(g.value.mean())
     return out
+
+
+def gap_target(task: str) -> float:
+    """The task's target for belief-PT KL minus the exact-sampler limit (`Task.gap_target`)."""
+    from study.tasks import task_class
+
+    return task_class(task).gap_target
 
 
 def _verdict(key: str, mean: float) -> str:
     task, kind, *rest = key.split("/")
     if kind == "gap":
-        return "met" if mean <= GAP_TARGET[task] else f"missed by {mean - GAP_TARGET[task]:.2f}"
+        target = gap_target(task)
+        return "met" if mean <= target else f"missed by {mean - target:.2f}"
     if kind == "wins":
         return "met" if mean >= WIN_TARGET else f"missed by {WIN_TARGET - mean:.2f}"
     cond, method = rest

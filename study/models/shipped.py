@@ -16,7 +16,7 @@ Names: the four methods (``leapt_transformer``, ``leapt_gru``, ``baseline_s``, `
 Trust: the sidecar records the sha256 of the weights file; the weights file's safetensors header
 records the sha256 of the sidecar (without its ``weights`` block). Editing either file is refused.
 Staleness: a model is stale, and refused with a sentence naming `make models`, when the code's
-model config (`leapt.presets.model_config`), the task's modalities, the parameter layout the code
+model config (`study.tasks.model_config`), the task's modalities, the parameter layout the code
 builds (``architecture``) or ``leapt.__version__`` differ from what the sidecar records.
 
 The exporter converts finished training checkpoints (`checkpoints/<task>/<method>.pt`,
@@ -224,9 +224,9 @@ def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: 
     from leapt.data import roles_read
     from leapt.models import ModelConfig
     from leapt.models.base import config_diff
-    from leapt.presets import model_config
     from leapt.spec import ModalitySpec
     from leapt.train import build_module
+    from study.tasks import model_config
 
     preset = str(sidecar.get("preset", "pilot"))
     if sidecar.get("leapt_version") != leapt.__version__:

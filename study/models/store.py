@@ -49,7 +49,7 @@ def check_folder(root: Path) -> None:
 def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> tuple[nn.Module, str]:
     """A model from a raw training folder, held to the same rules as a shipped one."""
     from leapt.models.base import config_diff
-    from leapt.presets import model_config
+    from study.tasks import model_config
 
     path = checkpoint_path(task, name, root)
     hint = f"train it with `leapt-study train --preset {preset or 'pilot'} --task {task}`"

@@ -26,8 +26,8 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
     """
     from leapt.data import split_episodes
     from leapt.dataset_io import DatasetError, load_dataset
-    from leapt.presets import model_config, train_preset, train_seed
     from leapt.train import CheckpointError, train
+    from study.tasks import model_config, train_preset, train_seed
 
     preset = train_preset(task, preset_name)
     if not data.exists():

@@ -19,7 +19,7 @@ import numpy as np
 from study import names
 from study.errors import UserError
 
-STUDY_TASKS, METHODS = names.STUDY_TASKS, names.METHODS
+METHODS = names.METHODS
 PRESETS = ("pilot", "paper")
 SCRIPTED_KEYS = {"seed", "rt_median", "rt_sigma", "rt_min", "coarse_rate", "error_rate"}
 # Allowed range (inclusive unless noted) of each scripted parameter: (low, high, low_open).
@@ -27,15 +27,44 @@ PARAM_RANGES: dict[str, tuple[float, float, bool]] = {
     "error_rate": (0.0, 1.0, False), "coarse_rate": (0.0, 1.0, False),
     "rt_median": (0.0, 3600.0, True), "rt_sigma": (0.0, 3.0, False), "rt_min": (0.0, 3600.0, False),
 }
-FETCH_QUERIES = ("colour", "type", "which")  # what the Fetch-Tool robot may ask (study.tasks.robot)
-ROBOT_OPTIONS = {"fetch_tool": {"order", "policy", "query_cost", "belief"},
-                 "table_assembly": {"policy", "query_cost", "belief"}}
 ROBOT_POLICIES = ("scripted", "information_gain")  # study.session.query_policy
-POLICY_ONLY = {"order": "scripted", "query_cost": "information_gain", "belief": "information_gain"}
+#: Options of every study task's [robot.<task>] table; a task adds its scripted policy's own
+#: parameters (`Task.policy_params`, checked by `Task.policy_param_problem`).
+GENERIC_POLICY_OPTIONS = ("policy", "query_cost", "belief")
+INFORMATION_GAIN_ONLY = {"query_cost": "information_gain", "belief": "information_gain"}
 MAX_QUERY_COST = 100.0  # nats
-CONDITION_KEYS = {"id", "policy", "query_cost", "belief", "order"}
-#: Named human poses per task (study.session.query_policy.HUMAN_POSES gives their reset options).
-TASK_POSES = {"fetch_tool": ("near", "far"), "table_assembly": ("low", "high")}
+
+
+def study_tasks() -> tuple[str, ...]:
+    """The registered study tasks (`study.tasks.study_task_names`)."""
+    from study.tasks import study_task_names
+
+    return study_task_names()
+
+
+def _task(name: str):
+    from study.tasks import task_class
+
+    return task_class(name)
+
+
+def robot_options(task: str) -> set[str]:
+    """The keys a [robot.<task>] table may hold."""
+    return {*GENERIC_POLICY_OPTIONS, *_task(task).policy_params}
+
+
+def policy_only(task_params: set[str]) -> dict[str, str]:
+    """Which policy each option belongs to: a task's own parameters to the scripted one."""
+    return {**{k: "scripted" for k in task_params}, **INFORMATION_GAIN_ONLY}
+
+
+def _all_policy_params() -> set[str]:
+    return {k for t in study_tasks() for k in _task(t).policy_params}
+
+
+def task_poses(task: str) -> tuple[str, ...]:
+    """The named human poses of a study task (`Task.human_poses`)."""
+    return tuple(_task(task).human_poses)
 MAX_SEED = 2**32 - 1
 MAX_EPISODES = 1000
 MAX_PARTICLES = 1024
@@ -238,8 +267,8 @@ def load_protocol(path: str | Path) -> Protocol:
         raise c.fail("study.id", problem.split("; ")[0], problem.split("; ")[1])
     tasks = tuple(c.get(st, "tasks", "study", list))
     for t in tasks:
-        if t not in STUDY_TASKS:
-            raise c.fail("study.tasks", f"unknown task {t!r}", f"use tasks from {list(STUDY_TASKS)}")
+        if t not in study_tasks():
+            raise c.fail("study.tasks", f"unknown task {t!r}", f"use tasks from {list(study_tasks())}")
     if not tasks or len(set(tasks)) != len(tasks):
         raise c.fail("study.tasks", "must list at least one task, each once", "fix the list")
     methods = tuple(c.get(st, "methods", "study", list, required=False, default=list(METHODS)))
@@ -293,7 +322,7 @@ def load_protocol(path: str | Path) -> Protocol:
 def _robot(c: _Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, Any]]:
     """The robot policy options per task (see study.tasks.robot.make_policy), checked."""
     robot = c.get(raw, "robot", "", dict, required=False, default={})
-    c.no_unknown(robot, {*STUDY_TASKS, "conditions"}, "robot")
+    c.no_unknown(robot, {*study_tasks(), "conditions"}, "robot")
     out: dict[str, dict[str, Any]] = {}
     for task, opts in robot.items():
         if task == "conditions":
@@ -301,25 +330,27 @@ def _robot(c: _Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[s
         where = f"robot.{task}"
         if not isinstance(opts, dict):
             raise c.fail(where, f"must be a table of policy options, got {type(opts).__name__} {opts!r}",
-                         f"write it as [robot.{task}]" + (" with `order = [...]`" if ROBOT_OPTIONS[task] else ""))
-        allowed = ROBOT_OPTIONS[task]
+                         f"write it as [robot.{task}] with keys from {sorted(robot_options(task))}")
+        allowed = robot_options(task)
         for key in opts:
             if key not in allowed:
                 fix = f"use one of {sorted(allowed)}" if allowed else f"remove it ({task} has no policy options)"
                 raise c.fail(f"{where}.{key}", "is not a known policy option", fix)
-        if "order" in opts:
-            _check_order(c, opts["order"], f"{where}.order")
+        _check_task_params(c, opts, where, (task,))
         _policy_options(c, opts, where, methods, single="conditions" not in robot)
         out[task] = dict(opts)
     return out
 
 
-def _check_order(c: _Checker, order: Any, key: str) -> None:
-    """The scripted Fetch-Tool policy's question order."""
-    ok = isinstance(order, list) and order and all(isinstance(q, str) for q in order)
-    if not ok or len(set(order)) != len(order) or any(q not in FETCH_QUERIES for q in order):
-        raise c.fail(key, f"must be a list of distinct queries from {list(FETCH_QUERIES)}, got {order!r}",
-                     'use e.g. order = ["colour", "type"]')
+def _check_task_params(c: _Checker, opts: dict, where: str, tasks: tuple[str, ...]) -> None:
+    """A task's own scripted-policy parameters in `opts`, checked by each task that takes them."""
+    for task in tasks:
+        cls = _task(task)
+        for key in cls.policy_params:
+            if key in opts:
+                problem = cls.policy_param_problem(key, opts[key])
+                if problem:
+                    raise c.fail(f"{where}.{key}", *problem)
 
 
 def _policy_options(c: _Checker, opts: dict, where: str, methods: tuple[str, ...], single: bool) -> None:
@@ -341,7 +372,7 @@ def _policy_options(c: _Checker, opts: dict, where: str, methods: tuple[str, ...
                          "name a method the study runs (the policy reads its live belief) or \"bayes\"")
     if single:
         policy = opts.get("policy", "scripted")
-        for key, owner in POLICY_ONLY.items():
+        for key, owner in policy_only(_all_policy_params()).items():
             if key in opts and owner != policy:
                 raise c.fail(f"{where}.{key}", f"is only used by policy = \"{owner}\", this one is \"{policy}\"",
                              f"remove it or set policy = \"{owner}\"")
@@ -365,16 +396,17 @@ def _conditions(c: _Checker, raw: dict, tasks: tuple[str, ...], methods: tuple[s
     out, seen = [], set()
     for i, item in enumerate(items):
         where = f"robot.conditions[{i}]"
-        c.no_unknown(item, CONDITION_KEYS, where)
+        c.no_unknown(item, {"id", *GENERIC_POLICY_OPTIONS, *_all_policy_params()}, where)
         cid = _unique_id(c, item, where, seen, "condition")
         policy = c.get(item, "policy", where, str)
         _policy_options(c, item, where, methods, single=True)
-        if "order" in item:
-            _check_order(c, item["order"], f"{where}.order")
+        _check_task_params(c, item, where, study_tasks())
         options = {}
         for task in tasks:
-            merged = {k: v for k, v in robot.get(task, {}).items() if POLICY_ONLY.get(k) == policy}
-            merged.update({k: v for k, v in item.items() if k != "id" and (k != "order" or task == "fetch_tool")})
+            own = set(_task(task).policy_params)
+            merged = {k: v for k, v in robot.get(task, {}).items() if policy_only(own).get(k) == policy}
+            merged.update({k: v for k, v in item.items()
+                           if k != "id" and (k in GENERIC_POLICY_OPTIONS or k in own)})
             options[task] = merged
         out.append(Condition(cid, options))
     return tuple(out)
@@ -386,14 +418,15 @@ def _human_poses(c: _Checker, raw: dict, tasks: tuple[str, ...]) -> dict[str, tu
     out = {}
     for task, poses in table.items():
         where = f"human_poses.{task}"
-        if task not in TASK_POSES:
-            raise c.fail(where, "is not a task with named human poses", f"use one of {sorted(TASK_POSES)}")
+        posed = sorted(t for t in study_tasks() if task_poses(t))
+        if task not in posed:
+            raise c.fail(where, "is not a task with named human poses", f"use one of {posed}")
         if task not in tasks:
             raise c.fail(where, f"is not a task of this study {list(tasks)}", "remove it or add the task to study.tasks")
-        ok = isinstance(poses, list) and poses and all(isinstance(p, str) and p in TASK_POSES[task] for p in poses)
+        ok = isinstance(poses, list) and poses and all(isinstance(p, str) and p in task_poses(task) for p in poses)
         if not ok:
-            raise c.fail(where, f"must be a non-empty list of poses from {list(TASK_POSES[task])}, got {poses!r}",
-                         f"use e.g. {task} = {list(TASK_POSES[task])}")
+            raise c.fail(where, f"must be a non-empty list of poses from {list(task_poses(task))}, got {poses!r}",
+                         f"use e.g. {task} = {list(task_poses(task))}")
         out[task] = tuple(poses)
     return out
 

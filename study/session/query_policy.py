@@ -29,7 +29,6 @@ Where b and v come from (the policy's `belief` option):
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -45,17 +44,6 @@ POPULATION_COARSE_RATE = 0.1
 DEFAULT_QUERY_COST = 0.1  # nats
 BELIEF_BAYES = "bayes"
 POLICIES = ("scripted", "information_gain")
-#: The queries the information-gain robot chooses from, per task (besides asking nothing).
-CANDIDATE_QUERIES = {"fetch_tool": ("which", "type", "colour"), "table_assembly": ("where",)}
-#: Named human poses per task: reset options of the task (both are covered by data collection:
-#: the far Fetch-Tool seat is the robot's own seat and the human's in role-swapped episodes; the
-#: Table-Assembly heights lie in the collected range 0.38..1.35, 1.25 being the robot's height).
-HUMAN_POSES: dict[str, dict[str, dict[str, Any]]] = {
-    "fetch_tool": {"near": {"human_seat": "near"}, "far": {"human_seat": "far"}},
-    "table_assembly": {"low": {"human": (0.0, 0.45)}, "high": {"human": (0.0, 1.25)}},
-}
-#: The action that commits the robot to one hypothesis, per task (for the episode measures).
-COMMIT_PREFIX = {"fetch_tool": "fetch:", "table_assembly": "push_down"}
 EPISODE_MEASURES = ("queries_asked", "useless_queries", "steps_to_act", "correct_action")
 
 
@@ -183,33 +171,31 @@ class Decision:
     belief: np.ndarray = field(repr=False)
 
 
-class InformationGainPolicy(RobotPolicy, ABC):
+class InformationGainPolicy(RobotPolicy):
     """Ask the query with the largest expected gain minus cost, or act when none is worth it.
 
     The last decision of an episode (step T - 2: an answer would arrive when the robot can no
-    longer act) never asks. Subclasses define the task's actions (:meth:`choose_action`).
+    longer act) never asks. The task states its candidate queries, its answer model
+    (`Task.honest_answer_for`) and how it acts on a belief (`Task.decide`).
     """
-
-    task_name = ""
 
     def __init__(self, task: Any, source: BeliefSource, query_cost: float = DEFAULT_QUERY_COST,
                  error_rate: float = POPULATION_ERROR_RATE, coarse_rate: float = POPULATION_COARSE_RATE) -> None:
         if not math.isfinite(query_cost) or query_cost < 0:
             raise ValueError(f"query_cost must be a finite number >= 0, got {query_cost}")
+        if not task.candidate_queries:
+            raise ValueError(f"task {task.name!r} has no candidate queries: it has no information-gain robot")
+        self.task = task  # its hooks are class methods: a task instance or a bare one will do
         self.source, self.cost, self.T = source, float(query_cost), int(task.T)
         self.classes = list(task.label_classes)
         self.models: dict[str, tuple[np.ndarray, int]] = {}
-        for q in CANDIDATE_QUERIES[self.task_name]:
-            options, lik = answer_model(task.vocab, q, [self.honest(c, q) for c in self.classes], error_rate,
-                                        coarse_rate)
+        for q in task.candidate_queries:
+            options, lik = answer_model(task.vocab, q, [task.honest_answer_for(c, q) for c in self.classes],
+                                        error_rate, coarse_rate)
             blind = CANNOT_SEE if CANNOT_SEE in options else NOTHING
             self.models[q] = (lik, options.index(blind))
         self.decisions: list[Decision] = []
         self.reset()
-
-    @abstractmethod
-    def honest(self, cls: str, query: str) -> str:
-        """The honest answer to `query` when the hidden state is class `cls`."""
 
     def reset(self) -> None:
         self.committed = False
@@ -229,67 +215,19 @@ class InformationGainPolicy(RobotPolicy, ABC):
         best = max(gains, key=lambda q: gains[q] - self.cost)
         last = step.t >= self.T - 2
         query = best if not last and gains[best] - self.cost > 0 else NONE
-        action = self.choose_action(np.asarray(reading.belief, np.float64), asking=query != NONE, last=last)
+        action = self.task.decide(self.classes, np.asarray(reading.belief, np.float64),
+                                        asking=query != NONE, last=last)
+        self.committed = action.startswith(self.task.commit_prefix)
         self.last_decision = Decision(step.t, gains, self.cost, reading.visibility, query, action, reading.belief)
         return action, query
-
-    @abstractmethod
-    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
-        """The action given the belief, whether a query is asked this step and whether it is the last."""
-
-
-class FetchToolIGPolicy(InformationGainPolicy):
-    """Fetch-Tool: while asking, idle; otherwise fetch the most probable tool (first on ties)."""
-
-    task_name = "fetch_tool"
-
-    def honest(self, cls: str, query: str) -> str:
-        colour, kind = cls.split("_", 1)
-        return {"which": f"tool:{cls}", "type": f"type:{kind}", "colour": f"colour:{colour}"}[query]
-
-    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
-        if asking:
-            return "idle"
-        self.committed = True
-        return f"fetch:{self.classes[int(np.argmax(belief))]}"
-
-
-class TableAssemblyIGPolicy(InformationGainPolicy):
-    """Table-Assembly: push down when not asking and "aligned" is the most probable bin; move the
-    table toward a side that holds more than half the belief; else idle."""
-
-    task_name = "table_assembly"
-
-    def honest(self, cls: str, query: str) -> str:
-        return cls  # the bins are the answers
-
-    def choose_action(self, belief: np.ndarray, asking: bool, last: bool) -> str:
-        left = sum(p for c, p in zip(self.classes, belief, strict=True) if c.startswith("left"))
-        right = sum(p for c, p in zip(self.classes, belief, strict=True) if c.startswith("right"))
-        aligned = float(belief[self.classes.index("aligned")])
-        if not asking and aligned > max(left, right):
-            self.committed = True
-            return "push_down"
-        if last:
-            return "idle"  # a move now cannot be followed by a push
-        if right > 0.5:
-            return "table_right"
-        if left > 0.5:
-            return "table_left"
-        return "idle"
-
-
-IG_POLICIES = {"fetch_tool": FetchToolIGPolicy, "table_assembly": TableAssemblyIGPolicy}
 
 
 def make_information_gain_policy(task: Any, source: BeliefSource, **params: Any) -> InformationGainPolicy:
     """The information-gain policy of `task` with its options (query_cost, error_rate, coarse_rate)."""
-    if task.name not in IG_POLICIES:
-        raise ValueError(f"no information-gain policy for task {task.name!r}; they exist for {sorted(IG_POLICIES)}")
     unknown = sorted(set(params) - {"query_cost", "error_rate", "coarse_rate"})
     if unknown:
         raise ValueError(f"unknown information_gain policy parameter(s): {unknown}")
-    return IG_POLICIES[task.name](task, source, **params)
+    return InformationGainPolicy(task, source, **params)
 
 
 def session_policy(task: Any, options: dict[str, Any], lives: dict[str, Any] | None = None,
@@ -320,27 +258,23 @@ def needs_ego(options: dict[str, Any]) -> bool:
 
 
 # ---- the episode measures --------------------------------------------------------------------
-def episode_measures(task_name: str, exchanges: list[tuple[str | None, str | None, str]], final_state: dict,
-                     T: int) -> dict[str, float]:
-    """Per-episode measures of the robot's behaviour from (query, action, answer received) per step
-    (reset step first, its query and action None) and the final task state.
+def episode_measures(task: Any, exchanges: list[tuple[str | None, str | None, str]], final_state: dict) -> dict[str, float]:
+    """Per-episode measures of the robot's behaviour in `task` from (query, action, answer received)
+    per step (reset step first, its query and action None) and the final task state.
 
     queries_asked: steps with a query; useless_queries: of those, answered "nothing" or
     "cannot_see"; steps_to_act: the step at which the robot first took its committing action
-    (Fetch-Tool: a fetch; Table-Assembly: push_down), T when it never did; correct_action: 1 when
-    the committed action was right (the fetched tool is the one on the screen; the pushed table
-    is assembled), 0 otherwise, also when it never acted.
+    (`Task.commit_prefix`: Fetch-Tool a fetch, Table-Assembly push_down), T when it never did;
+    correct_action: 1 when the committed action was right (`Task.action_correct`: the fetched
+    tool is the one on the screen; the pushed table is assembled), 0 otherwise, also when it
+    never acted.
     """
     asked = [(q, a) for q, _, a in exchanges if q not in (None, NONE)]
-    prefix = COMMIT_PREFIX[task_name]
-    acts = [t for t, (_, action, _) in enumerate(exchanges) if action is not None and action.startswith(prefix)]
-    if task_name == "fetch_tool":
-        correct = acts and final_state.get("fetched") == final_state.get("instruction")
-    else:
-        correct = acts and bool(final_state.get("assembled"))
+    acts = [t for t, (_, action, _) in enumerate(exchanges) if action is not None and action.startswith(task.commit_prefix)]
+    correct = bool(acts) and task.action_correct(final_state)
     return {"queries_asked": float(len(asked)),
             "useless_queries": float(sum(a in (NOTHING, CANNOT_SEE) for _, a in asked)),
-            "steps_to_act": float(acts[0] if acts else T),
+            "steps_to_act": float(acts[0] if acts else task.T),
             "correct_action": float(bool(correct))}
 
 
@@ -389,7 +323,7 @@ class TaskDesign:
 
     def reset_options(self, plan: Any) -> dict[str, Any]:
         """The task's reset options for `plan`'s human pose ({} for the default pose)."""
-        return dict(HUMAN_POSES[self.task.name][plan.pose]) if plan.pose else {}
+        return dict(self.task.human_poses[plan.pose]) if plan.pose else {}
 
     def columns(self, plan: Any) -> dict[str, str]:
         """The extra columns of `plan`'s rows (none without a query design)."""
@@ -412,7 +346,7 @@ class TaskDesign:
         if not self.protocol.query_design:
             return []
         extra = {**base, **self.columns(plan), "episode": plan.episode, "step": last_step.t}
-        robot = episode_measures(self.task.name, self.exchanges, last_step.truth.state, self.task.T)
+        robot = episode_measures(self.task, self.exchanges, last_step.truth.state)
         rows = [{**extra, "method": ROBOT_ROW_METHOD, "measure": k, "value": fmt(v)} for k, v in robot.items()]
         rows += [{**extra, "method": m, "measure": "final_robot_belief_kl", "value": fmt(v["robot_belief_kl"])}
                  for m, v in values.items()]

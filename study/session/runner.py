@@ -35,7 +35,7 @@ from participants.scripted import ScriptedParams, ScriptedParticipant
 from study import outputs
 from study.errors import Stopped, UserError
 from study.session.dialogue import DIALOGUE_FIELDS, dialogue_steps, exchange_columns
-from study.session.protocol import STUDY_TASKS, ParticipantSpec, Protocol, id_problem, load_protocol
+from study.session.protocol import ParticipantSpec, Protocol, id_problem, load_protocol, study_tasks
 
 RESULT_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
 MEASURES = ("robot_belief_kl", "human_belief_kl", "human_belief_consistent")
@@ -382,7 +382,7 @@ def clear_previous_session(out: Path, old: dict) -> None:
     people = old.get("participants") if isinstance(old.get("participants"), list) else []
     ids = [p.get("id") for p in people if isinstance(p, dict)]
     ids = [i for i in ids if isinstance(i, str) and id_problem(i) is None]
-    tasks = [t for t in old.get("tasks", []) if t in STUDY_TASKS] if isinstance(old.get("tasks"), list) else []
+    tasks = [t for t in old.get("tasks", []) if t in study_tasks()] if isinstance(old.get("tasks"), list) else []
     names = [*(f"parts/{i}{ext}" for i in ids for ext in (".csv", ".csv.tmp", ".done", ".done.tmp")),
              *(f"{i}.rrd" for i in ids), *SESSION_FILES, *(f"{n}.tmp" for n in SESSION_FILES),
              *(f"figures/{t}_{kind}.png" for t in tasks for kind in ("box", "kl_steps"))]

@@ -1,9 +1,15 @@
-"""The three simulated tasks of the paper, rendered by MuJoCo."""
+"""The simulated tasks, rendered by MuJoCo, and the registry that names them.
+
+A task is one module (a :class:`Task` subclass) plus its line in :data:`REGISTRY`; everything
+else asks the registry (names, display names, presets, model settings), so adding a task touches
+nothing outside its own module.
+"""
 
 from __future__ import annotations
 
 import importlib
 
+from leapt.presets import PRESETS, TrainPreset
 from study.tasks.base import CAMERAS, Step, Task, Truth
 
 #: The registry: task name -> "module:class", imported on first use (one line per task).
@@ -12,15 +18,25 @@ REGISTRY: dict[str, str] = {
     "table_assembly": "study.tasks.table_assembly:TableAssembly",
     "false_belief": "study.tasks.false_belief:FalseBelief",
 }
-TASK_NAMES = tuple(REGISTRY)
+TASK_NAMES = tuple(REGISTRY)  #: the project's own tasks (a test may register more: :func:`task_names`)
+
+
+def task_names() -> tuple[str, ...]:
+    """Every registered task, in registry order."""
+    return tuple(REGISTRY)
 
 
 def task_class(name: str) -> type[Task]:
     """The class of task `name`; a clear error for an unknown name."""
     if name not in REGISTRY:
-        raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")
+        raise ValueError(f"unknown task {name!r}; expected one of {list(REGISTRY)}")
     module, _, cls = REGISTRY[name].partition(":")
     return getattr(importlib.import_module(module), cls)
+
+
+def study_task_names() -> tuple[str, ...]:
+    """The tasks participants answer in study sessions (those with a session policy)."""
+    return tuple(n for n in REGISTRY if task_class(n).study_task)
 
 
 def make_task(name: str, size: int = 64, seg_size: int = 128) -> Task:
@@ -28,4 +44,24 @@ def make_task(name: str, size: int = 64, seg_size: int = 128) -> Task:
     return task_class(name)(size=size, seg_size=seg_size)
 
 
-__all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_task", "task_class"]
+def train_preset(task: str, name: str) -> TrainPreset:
+    """The training preset ``name`` (pilot|paper) of ``task``."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}")
+    return task_class(task).presets[name]
+
+
+def model_config(task: str):
+    """The model settings of ``task``'s world models (`leapt.models.base.ModelConfig`)."""
+    from leapt.models.base import ModelConfig
+
+    return ModelConfig(**task_class(task).model_settings)
+
+
+def train_seed(task: str, method: str) -> int:
+    """The initialisation seed the presets train `method` on `task` with (default 0)."""
+    return task_class(task).train_seeds.get(method, 0)
+
+
+__all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_task", "model_config",
+           "study_task_names", "task_class", "task_names", "train_preset", "train_seed"]

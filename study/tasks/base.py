@@ -13,10 +13,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
 
+from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
 from participants.base import QueryPrompt
 from study.tasks import scene
@@ -79,9 +81,25 @@ class Step:
 
 
 class Task(ABC):
-    """Base class: owns the MuJoCo model, renderers, cameras and the step protocol."""
+    """Base class: owns the MuJoCo model, renderers, cameras and the step protocol.
+
+    A task also declares everything the rest of the project needs to know about it (its display
+    name and colour, training presets and model settings, the evaluation's target, and for a study
+    task its queries, human poses and robot policies), so nothing outside the task branches on its
+    name (docs/ARCHITECTURE.md, "Adding a task")."""
 
     name: str
+    display_name: str
+    colour: tuple[int, int, int] = (99, 99, 99)  #: RGB of the task in figures and the report
+    #: training presets by name ("pilot", "paper"; `leapt.presets.TrainPreset`)
+    presets: dict[str, TrainPreset]
+    #: `leapt.models.base.ModelConfig` fields over its defaults: the settings the task's world
+    #: models are built and checked with (`study.tasks.model_config`)
+    model_settings: dict = {}
+    #: initialisation seeds other than 0, per method (fixed before training, never chosen by results)
+    train_seeds: dict[str, int] = {}
+    #: the evaluation's target: belief-PT KL minus the exact-sampler limit, nats (issue 10)
+    gap_target: float = 0.2
     T: int
     vocab: Vocab
     robot_actions: tuple[str, ...]
@@ -275,11 +293,47 @@ class Task(ABC):
         return CollectionPlan("random", self.collection_options(rng), lambda step: (*self.random_action(rng), None))
 
     # ---- what the study and the evaluation ask of a task -----------------------------------
+    #: participants answer this task's queries in study sessions (it has a session policy)
+    study_task: bool = False
+    #: the parameters its scripted session policy takes (protocol `[robot.<task>]` keys beside
+    #: the generic policy, query_cost and belief)
+    policy_params: tuple[str, ...] = ()
+    #: the queries the information-gain robot chooses from (besides asking nothing)
+    candidate_queries: tuple[str, ...] = ()
+    #: named human poses of a query design: name -> reset options (both poses are in the data)
+    human_poses: dict[str, dict] = {}
+    #: the robot action (prefix) that commits it to one hypothesis (the episode measures)
+    commit_prefix: str = ""
+
     @classmethod
     def session_policy(cls, **params) -> RobotPolicy:
         """The scripted robot of the study sessions (`study.tasks.robot.make_policy`), with its policy
         parameters; a task without one is not a study task."""
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
+
+    @classmethod
+    def policy_param_problem(cls, key: str, value: Any) -> tuple[str, str] | None:
+        """What is wrong with the value of the scripted policy's parameter `key` (one of
+        :attr:`policy_params`), as (problem, fix) for the protocol's error; None when it is fine."""
+        return None
+
+    @classmethod
+    def honest_answer_for(cls, label: str, query: str) -> str:
+        """The honest answer to `query` when the hidden state is class `label` (the information-gain
+        robot's answer model)."""
+        raise ValueError(f"task {cls.name!r} has no answer model: it is not a study task")
+
+    @classmethod
+    def decide(cls, classes: list[str], belief: np.ndarray, asking: bool, last: bool) -> str:
+        """The information-gain robot's action given its belief over `classes`, whether it asks a
+        query this step and whether this is its last decision; an action starting with
+        :attr:`commit_prefix` commits it."""
+        raise ValueError(f"task {cls.name!r} has no information-gain robot: it is not a study task")
+
+    @classmethod
+    def action_correct(cls, final_state: dict) -> bool:
+        """Whether the committed action was right, from the episode's final `Truth.state`."""
+        raise ValueError(f"task {cls.name!r} has no committing action: it is not a study task")
 
     @classmethod
     @abstractmethod

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from leapt.presets import TrainPreset
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.vocab import Vocab
@@ -53,7 +54,17 @@ class FalseBelief(Task):
     """The False-Belief test (T=5)."""
 
     name = "false_belief"
+    display_name = "False-Belief"
+    colour = (222, 45, 38)
     T = 5
+    presets = {  # paper: 30 episodes x T5, 100 epochs; pilot: 1,350 steps
+        "paper": TrainPreset("paper", 30, 5, epochs=100, pt_epochs=100, lr=3e-4, ckpt_every=10),
+        "pilot": TrainPreset("pilot", 400, 5, epochs=60, pt_epochs=60, lr=6e-4, ckpt_every=5),
+    }
+    # The robot's own swap moves the hidden state and a particle must follow it, so the h prior
+    # keeps h_{t-1} (with dropout).
+    model_settings = {"prior_prev_h": True, "h_prev_dropout": 0.5}
+    gap_target = 0.2
     vocab = _vocab()
     robot_actions = ("idle", "swap_boxes", "move_front", "move_behind")
     human_actions = ("idle",)

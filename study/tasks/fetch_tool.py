@@ -11,6 +11,7 @@ import functools
 
 import numpy as np
 
+from leapt.presets import TrainPreset
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.vocab import Vocab
@@ -117,7 +118,22 @@ class FetchTool(Task):
     """The Fetch-Tool task (T=5)."""
 
     name = "fetch_tool"
+    display_name = "Fetch-Tool"
+    colour = (117, 107, 177)
     T = 5
+    # paper: 100 episodes x T5, 400 epochs. pilot: data that covers the test (balanced, the session
+    # policy mixed in), as many steps as fit 15 minutes for all five models (1,700 steps).
+    presets = {
+        "paper": TrainPreset("paper", 100, 5, epochs=400, pt_epochs=400, lr=3e-4, ckpt_every=20),
+        "pilot": TrainPreset("pilot", 1200, 5, epochs=25, pt_epochs=20, lr=6e-4, ckpt_every=2),
+    }
+    gap_target = 0.2
+    study_task = True
+    policy_params = ("order",)
+    candidate_queries = ("which", "type", "colour")
+    # the far seat is the robot's own seat and the human's in role-swapped episodes
+    human_poses = {"near": {"human_seat": "near"}, "far": {"human_seat": "far"}}
+    commit_prefix = "fetch:"
     vocab = _vocab()
     robot_actions = ("idle",) + tuple(f"fetch:{t}" for t in TOOLS) + ("assemble", "switch_seats")
     human_actions = ("idle",)
@@ -255,7 +271,7 @@ class FetchTool(Task):
         from the human's seat; half the episodes run the session policy (both question orders,
         sometimes after a silent first step as in the evaluation, 10 % random actions), half are
         random actions with queries at 75 % of steps."""
-        from study.tasks.robot import FetchToolPolicy
+        from study.tasks.fetch_tool_policy import FetchToolPolicy
 
         options = {"instruction": index % len(TOOLS), "swap_roles": bool(rng.random() < 0.2),
                    "jitter": float(rng.choice([0.0, 0.05]))}
@@ -300,12 +316,35 @@ class FetchTool(Task):
     @classmethod
     def session_policy(cls, order=("colour", "type"), **params):
         """Ask colour or type (in ``order``) until the answers pin one tool, then fetch it."""
-        from study.tasks.robot import FetchToolPolicy
+        from study.tasks.fetch_tool_policy import FetchToolPolicy
 
         if params:
             raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")
         tools = [a.split(":", 1)[1] for a in cls.robot_actions if a.startswith("fetch:")]
         return FetchToolPolicy(tools, order=tuple(order))
+
+    @classmethod
+    def policy_param_problem(cls, key: str, value) -> tuple[str, str] | None:
+        """`order`: the scripted robot's question order, distinct queries from colour, type, which."""
+        queries = ("colour", "type", "which")
+        ok = isinstance(value, list) and value and all(isinstance(q, str) for q in value)
+        if not ok or len(set(value)) != len(value) or any(q not in queries for q in value):
+            return f"must be a list of distinct queries from {list(queries)}, got {value!r}", 'use e.g. order = ["colour", "type"]'
+        return None
+
+    @classmethod
+    def honest_answer_for(cls, label: str, query: str) -> str:
+        colour, kind = label.split("_", 1)
+        return {"which": f"tool:{label}", "type": f"type:{kind}", "colour": f"colour:{colour}"}[query]
+
+    @classmethod
+    def decide(cls, classes: list[str], belief: np.ndarray, asking: bool, last: bool) -> str:
+        """While asking, idle; otherwise fetch the most probable tool (first on ties)."""
+        return "idle" if asking else f"fetch:{classes[int(np.argmax(belief))]}"
+
+    @classmethod
+    def action_correct(cls, final_state: dict) -> bool:
+        return final_state.get("fetched") == final_state.get("instruction")
 
     @classmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:

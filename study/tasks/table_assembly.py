@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
@@ -79,7 +80,26 @@ class TableAssembly(Task):
     """The Table-Assembly task (T=10)."""
 
     name = "table_assembly"
+    display_name = "Table-Assembly"
+    colour = (49, 163, 84)
     T = 10
+    # paper: 300 episodes x T10, 700 epochs. pilot: 884 steps (T = 10 costs twice per step); d_chi
+    # gets 50 epochs (3,400 steps, ~7 min): at 10 it drew no socket and every low view it rendered
+    # read as "aligned" (0.74 of held-out renders right, 0.94 at 50).
+    presets = {
+        "paper": TrainPreset("paper", 300, 10, epochs=700, pt_epochs=200, lr=3e-4, ckpt_every=20),
+        "pilot": TrainPreset("pilot", 1200, 10, epochs=13, pt_epochs=50, lr=6e-4, ckpt_every=1),
+    }
+    # No h_{t-1} in the h prior: q(h | y) barely changes within an episode, so the prior learnt to
+    # copy h_{t-1} and, fed its own first sample at test, ignored later answers (probe: 3.79 with,
+    # 0.58 without; the table's moves reach the prior through s and a_{t-1}).
+    model_settings = {}
+    gap_target = 0.5
+    study_task = True
+    candidate_queries = ("where",)
+    # both heights lie in the collected range 0.38..1.35 (1.25 is the robot's height)
+    human_poses = {"low": {"human": (0.0, 0.45)}, "high": {"human": (0.0, 1.25)}}
+    commit_prefix = "push_down"
     vocab = _vocab()
     robot_actions = ("idle", "table_left", "table_right", "push_down",
                      "move_left", "move_right", "move_up", "move_down")
@@ -281,7 +301,7 @@ class TableAssembly(Task):
         side, the session policy with 10 % random table moves), half of those with the sides
         exchanged (the robot low on the near side, where the human sits at test, aligning by its
         own view while the high human cannot see); the other half random poses and actions."""
-        from study.tasks.robot import TableAssemblyPolicy
+        from study.tasks.table_assembly_policy import TableAssemblyPolicy
 
         b = BIN_CLASSES[index % len(BIN_CLASSES)]
 
@@ -327,11 +347,31 @@ class TableAssembly(Task):
     @classmethod
     def session_policy(cls, **params):
         """Ask "where", move the table towards the answer, push it down once it is aligned."""
-        from study.tasks.robot import TableAssemblyPolicy
+        from study.tasks.table_assembly_policy import TableAssemblyPolicy
 
         if params:
             raise ValueError(f"unknown table_assembly policy parameter(s): {sorted(params)}")
         return TableAssemblyPolicy()
+
+    @classmethod
+    def honest_answer_for(cls, label: str, query: str) -> str:
+        return label  # the bins are the answers
+
+    @classmethod
+    def decide(cls, classes: list[str], belief: np.ndarray, asking: bool, last: bool) -> str:
+        """Push down when not asking and "aligned" is the most probable bin; move the table toward a
+        side that holds more than half the belief; else idle."""
+        left = sum(p for c, p in zip(classes, belief, strict=True) if c.startswith("left"))
+        right = sum(p for c, p in zip(classes, belief, strict=True) if c.startswith("right"))
+        if not asking and float(belief[classes.index("aligned")]) > max(left, right):
+            return "push_down"
+        if last:
+            return "idle"  # a move now cannot be followed by a push
+        return "table_right" if right > 0.5 else "table_left" if left > 0.5 else "idle"
+
+    @classmethod
+    def action_correct(cls, final_state: dict) -> bool:
+        return bool(final_state.get("assembled"))
 
     @classmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
