@@ -8,13 +8,15 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `evaluate` sub-command."""
-    from study.evaluation.run import METHODS, TASKS
+    from study.evaluation.run import METHODS
+    from study.tasks import task_names
 
     p = sub.add_parser("evaluate", help="score the methods on test episodes (robot belief, visual PT, belief PT)",
                        description="Run test episodes under the paper's test conditions, score every method's "
                        "samples with the task classifiers against the Bayes-rational truth (KL, N samples, "
                        "eps=1e-3), write results.csv, summary.md, meta.json and the figures results_*.png.")
-    p.add_argument("--task", default="all", choices=[*TASKS, "all"], help="task to evaluate (default all)")
+    p.add_argument("--task", default="all", choices=[*task_names(), "all"],
+                   help="task to evaluate (default all: the project's three tasks)")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS),
                    help="methods to evaluate (default all four)")
     p.add_argument("--episodes", type=int, default=24, help="test episodes per task (default 24)")

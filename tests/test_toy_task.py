@@ -1,0 +1,102 @@
+"""Adding a task takes one module and one registry line: a fourth, toy task (tests/toy_task.py)
+runs a study session and an evaluation with nothing else edited."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from study.cli import main
+from study.recording.writer import read_entities, verify_recording
+
+TOY = "toy_ball"
+METHODS = ["leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"]
+PROTOCOL = f"""
+[study]
+id = "toy"
+seed = 3
+tasks = ["{TOY}"]
+methods = {json.dumps(METHODS)}
+episodes_per_task = 2
+particles = 8
+model_preset = "pilot"
+
+[[participants]]
+id = "T01"
+kind = "scripted"
+seed = 1
+
+[[participants]]
+id = "T02"
+kind = "scripted"
+seed = 2
+"""
+
+
+@pytest.fixture(scope="module")
+def registered():
+    """The toy task's one registry line (module scope: the models are trained once)."""
+    from study.tasks import REGISTRY
+
+    REGISTRY[TOY] = "toy_task:ToyBall"
+    yield
+    del REGISTRY[TOY]
+
+
+@pytest.fixture(scope="module")
+def toy_models(registered, tmp_path_factory):
+    """The toy task's models trained briefly by the real pipeline (collect, train, classifiers)."""
+    from study.collect import collect_dataset
+    from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
+    from study.models.training import train_task_models
+
+    root = tmp_path_factory.mktemp("toy")
+    ckpt = root / "checkpoints"
+    collect_dataset(TOY, episodes=6, seed=3, out_dir=root / "data" / TOY, progress=False)
+    train_task_models(TOY, [*METHODS, "perspective"], "pilot", root / "data" / TOY, ckpt / TOY,
+                      seed=0, epochs=1, resume=False, collect_if_missing=False)
+    for view in ("world", "ego"):
+        clf = train_classifier(TOY, view, seed=0, config=TrainConfig(n_train_per_class=12, n_test_per_class=4, epochs=2))
+        clf.save(checkpoint_path(TOY, view, ckpt / "classifiers"))
+    return ckpt
+
+
+def test_the_toy_task_is_a_study_task_by_its_own_declaration(registered):
+    from study import names
+    from study.tasks import study_task_names, train_preset
+
+    assert TOY in study_task_names() and names.display(TOY) == "Toy-Ball"
+    assert train_preset(TOY, "pilot").T == 3
+
+
+def test_a_study_session_runs_on_the_toy_task(toy_models, tmp_path):
+    protocol = tmp_path / "toy.toml"
+    protocol.write_text(PROTOCOL)
+    out = tmp_path / "study"
+    assert main(["run", str(protocol), "--out", str(out), "--models", str(toy_models), "--jobs", "1"]) == 0
+    df = pd.read_csv(out / "results.csv")
+    assert set(df.task) == {TOY} and set(df.method) == set(METHODS) and set(df.participant) == {"T01", "T02"}
+    per = df.groupby(["participant", "method", "episode", "measure"]).size()
+    assert set(per) == {3}  # T = 3 steps of every measure
+    # the scripted robot asks at the reset step; a participant at the front seat answers the colour
+    asked = df[(df.step == 1) & (df.measure == "robot_belief_kl")]
+    assert set(asked["query"]) == {"colour"} and set(asked.answer) <= {"red", "blue"}
+    for pid in ("T01", "T02"):
+        verify_recording(out / f"{pid}.rrd")
+        entities = read_entities(out / f"{pid}.rrd")
+        assert len(entities[f"/{TOY}/cameras/world"]) == 2 * 3
+        assert all(len(entities[f"/{TOY}/methods/{m}/human_belief"]) == 2 * 3 for m in METHODS)
+    assert "Toy-Ball" in (out / "report.md").read_text()
+
+
+def test_an_evaluation_runs_on_the_toy_task(toy_models, tmp_path):
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--task", TOY, "--episodes", "2", "--particles", "8", "--models", str(toy_models),
+                 "--out", str(out), "--no-progress"]) == 0
+    df = pd.read_csv(out / "results.csv")
+    assert set(df.task) == {TOY} and set(df.episode) == {0, 1} and set(df.step) == {0, 1, 2}
+    assert set(METHODS) <= set(df.method)
+    limit = df[(df.method == "bayes_limit") & (df.measure == "belief_pt_kl")]
+    assert len(limit) == 2 * 3 and (limit.value >= 0).all()
