@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/evaluate.py [--task all|fetch_tool|...] [--episodes 2] [--particles 100]
 
-For each task, runs `study.evaluation.run.evaluate_episode` on test episodes with the trained checkpoints
+For each task, runs `study.evaluation.episode.evaluate_episode` on test episodes with the trained checkpoints
 and prints, per method, the mean seconds of its part of an episode (observe with belief PT,
 sample_world, predict_human_view, predict_human_belief, the three classifiers, the measures), and
 the seconds spent playing the episode and replaying it under every hidden hypothesis.
@@ -20,12 +20,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from study.evaluation.episode import evaluate_episode  # noqa: E402
+from study.evaluation.plans import episode_plan  # noqa: E402
 from study.evaluation.run import (  # noqa: E402
     METHODS,
     TASKS,
     EvalConfig,
-    episode_plan,
-    evaluate_episode,
     live_methods,
     stored_classifiers,
 )

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/human_view_probe.py [--task table_assembly] [--episodes 12] [--models models/pilot]
 
-For each test episode of the evaluation (`study.evaluation.run.episode_plan`), two beliefs per method:
+For each test episode of the evaluation (`study.evaluation.plans.episode_plan`), two beliefs per method:
 (1) a LiveBelief fed the human's TRUE ego image and pose (and what the human hears, the robot's
 actions), i.e. the world model running on the human's own observations; (2) the belief-PT
 streams as evaluated (d_chi's renders of the robot particles' y-hat). Both are scored, per step,
@@ -37,7 +37,7 @@ def main() -> None:
     torch.set_num_threads(1)
     from leapt.live import LiveBelief
     from study.evaluation import metrics
-    from study.evaluation.run import episode_plan, run_world
+    from study.evaluation.plans import episode_plan, run_world
     from study.models.store import load_classifier, load_task_models
     from study.tasks import make_task
 

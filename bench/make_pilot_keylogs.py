@@ -30,8 +30,7 @@ sys.path.insert(0, str(ROOT))
 from participants.base import Participant, QueryPrompt, Response  # noqa: E402
 from participants.replay import ReplayParticipant  # noqa: E402
 from study.session.dialogue import run_dialogue_episode, run_episodes, session_episode_seed  # noqa: E402
-from study.tasks import make_task  # noqa: E402
-from study.tasks.robot import make_policy  # noqa: E402
+from study.tasks import make_policy, make_task  # noqa: E402
 
 PILOT = {  # participant: session seed, median think time (s), chance of a slipped key per query
     "P11": {"seed": 11, "think": 0.45, "slip": 0.10},

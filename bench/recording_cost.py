@@ -21,7 +21,8 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from study.recording.writer import MEASURES, SessionRecording, dialog_entry  # noqa: E402
+from study.recording.layout import BELIEFS  # noqa: E402
+from study.recording.writer import SessionRecording, dialog_entry  # noqa: E402
 from study.tasks import make_task  # noqa: E402
 from study.tasks.snapshot import scene_snapshot  # noqa: E402
 
@@ -73,7 +74,7 @@ def demo_session(path: Path, episodes: int = 1, particles: int = 32, seed: int =
                     }
                 kl = {ms: {m: float(np.sum(getattr(truth, ms) * np.log((getattr(truth, ms) + 1e-6)
                                                                       / (methods[m][ms] + 1e-6))))
-                           for m in METHODS} for ms in MEASURES}
+                           for m in METHODS} for ms in BELIEFS}
                 clock += float(rng.uniform(1.0, 4.0))
                 t0 = time.perf_counter()
                 snap = scene_snapshot(task)

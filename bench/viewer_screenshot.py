@@ -17,7 +17,7 @@ from pathlib import Path
 
 from recording_cost import demo_session  # bench/ is on sys.path when run as a script
 
-from study.recording.writer import viewer_check
+from study.recording.viewer import viewer_check
 
 REPO = Path(__file__).resolve().parents[1]
 

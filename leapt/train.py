@@ -26,7 +26,7 @@ from torch import nn
 
 import leapt
 from leapt.data import EpisodeBatches, check_specs, roles_read, to_batch
-from leapt.dataset_io import Dataset
+from leapt.dataset_io import Dataset, arrays_checksum
 from leapt.models import METHODS, ModelConfig, build_model
 from leapt.nets import native_bf16
 from leapt.perspective import PerspectiveModel
@@ -228,8 +228,6 @@ def train(
     path = Path(path)
     task = ds.manifest.get("task", "unknown")
     check_specs(ds, ds.specs, f"dataset for {task}")
-    from leapt.dataset_io import arrays_checksum
-
     data_sum = ds.manifest.get("checksum") or arrays_checksum(ds.arrays)
     epochs = preset.epochs if epochs is None else epochs
     # the preset's bf16 only where the CPU computes it natively (emulated it was 3.4x slower);
@@ -244,30 +242,43 @@ def train(
     module = build_module(method, ds.specs, cfg).train()
     opt = torch.optim.Adam(module.parameters(), lr=preset.lr)
     batches = EpisodeBatches(ds, train_idx, preset.batch_size, seed)
-    start, history = 0, []
+    start, history, finished = _resume(path, meta, module, opt, batches) if resume and path.is_file() else (0, [], None)
+    if finished is not None:
+        return finished
+    _fit(module, opt, batches, ds, val_idx, preset, settings["bf16"], meta, path, start, history, progress)
+    ck = read_checkpoint(path)
+    return {k: v for k, v in ck.items() if k not in ("state_dict", "optimizer")}
 
-    if resume and path.is_file():
-        old = read_checkpoint(path)
-        same = all(old.get(k) == v for k, v in meta.items())
-        if same:
-            module.load_state_dict(old["state_dict"])
-            opt.load_state_dict(old["optimizer"])
-            torch.set_rng_state(old["torch_rng"])
-            batches.rng.bit_generator.state = old["batch_rng"]
-            start, history = old["epoch"], list(old["history"])
-            if old.get("finished"):
-                return {**{k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}, "skipped": True}
-        else:
-            changed = sorted(k for k, v in meta.items() if old.get(k) != v)
-            print(f"{path}: made with other settings ({', '.join(changed)}); training from scratch", file=sys.stderr)
 
+def _resume(path: Path, meta: dict, module: nn.Module, opt: torch.optim.Optimizer,
+            batches: EpisodeBatches) -> tuple[int, list, dict | None]:
+    """Continue the run in ``path`` when it was made with the same settings: (first epoch,
+    history, the finished run's metadata or None). A run with other settings starts afresh."""
+    old = read_checkpoint(path)
+    if not all(old.get(k) == v for k, v in meta.items()):
+        changed = sorted(k for k, v in meta.items() if old.get(k) != v)
+        print(f"{path}: made with other settings ({', '.join(changed)}); training from scratch", file=sys.stderr)
+        return 0, [], None
+    module.load_state_dict(old["state_dict"])
+    opt.load_state_dict(old["optimizer"])
+    torch.set_rng_state(old["torch_rng"])
+    batches.rng.bit_generator.state = old["batch_rng"]
+    done = {**{k: v for k, v in old.items() if k not in ("state_dict", "optimizer")}, "skipped": True}
+    return old["epoch"], list(old["history"]), done if old.get("finished") else None
+
+
+def _fit(module: nn.Module, opt: torch.optim.Optimizer, batches: EpisodeBatches, ds: Dataset, val_idx: np.ndarray,
+         preset: TrainPreset, bf16: bool, meta: dict, path: Path, start: int, history: list,
+         progress: Callable | None) -> None:
+    """The epochs from ``start`` on: optimise, validate and checkpoint every ``ckpt_every``."""
+    task, method, epochs = meta["task"], meta["method"], meta["epochs"]
     steps = len(batches) * (epochs - start)
     wall0 = time.perf_counter() - (history[-1].get("wall_s", 0.0) if history else 0.0)
     bar = progress(steps, f"{task}/{method}") if progress else _NoBar()
     step = start * len(batches)
     for epoch in range(start, epochs):
         for batch in batches.epoch():
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=settings["bf16"]):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 loss, m = module.loss(batch)
             if not math.isfinite(float(loss.detach())):
                 raise FloatingPointError(f"{task}/{method}: loss became {float(loss.detach())} at step {step}; lower the learning rate")
@@ -280,14 +291,12 @@ def train(
             bar.set_postfix(_metrics_str(m), refresh=False)
         last = epoch + 1 == epochs
         if (epoch + 1) % preset.ckpt_every == 0 or last:
-            val = evaluate(module, ds, val_idx, preset.batch_size, settings["bf16"])
+            val = evaluate(module, ds, val_idx, preset.batch_size, bf16)
             history.append({"epoch": epoch + 1, "step": step, "wall_s": time.perf_counter() - wall0, "train": m, "val": val})
             extra = {"epoch": epoch + 1, "step": step, "finished": last, "history": history,
                      "torch_rng": torch.get_rng_state(), "batch_rng": batches.rng.bit_generator.state}
             save_checkpoint(path, module, meta, opt, extra)
     bar.close()
-    ck = read_checkpoint(path)
-    return {k: v for k, v in ck.items() if k not in ("state_dict", "optimizer")}
 
 
 def _run_settings(preset: TrainPreset) -> dict:

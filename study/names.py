@@ -7,6 +7,8 @@ display name and colour (`study.tasks`: the registry names them); :func:`display
 
 from __future__ import annotations
 
+from study.tasks import REGISTRY, task_class
+
 METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
 DISPLAY: dict[str, str] = {
     "leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
@@ -19,8 +21,6 @@ def display(name: str) -> str:
     """The display name of a method, measure or registered task (`name` itself for anything else)."""
     if name in DISPLAY:
         return DISPLAY[name]
-    from study.tasks import REGISTRY, task_class
-
     return task_class(name).display_name if name in REGISTRY else name
 
 #: RGB per method: the LEAPT models in oranges, the baselines in blues.

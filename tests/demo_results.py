@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study.analysis.report import COLUMNS, METHODS
+from study.analysis.report import METHODS
+from study.analysis.report_load import COLUMNS
 
 TASKS = ("fetch_tool", "table_assembly")  # the two study tasks
 

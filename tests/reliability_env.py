@@ -46,8 +46,7 @@ class _Logging(Participant):
 def keylog_study(root: Path, tasks: tuple[str, ...] = ("fetch_tool",), episodes: int = 1) -> tuple[Path, dict[str, Path]]:
     """A protocol with one key-log participant, and a valid key log per task bound to it."""
     from study.session.dialogue import dialogue_steps, session_episode_seed
-    from study.tasks import make_task
-    from study.tasks.robot import make_policy
+    from study.tasks import make_policy, make_task
 
     root.mkdir(parents=True, exist_ok=True)
     logs = {t: root / f"K01_{t}.jsonl" for t in tasks}

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from leapt.nets import native_bf16
+from study.session.folder import prepare
 from study.session.protocol import load_protocol
-from study.session.runner import prepare
 
 SMOKE = Path(__file__).resolve().parents[1] / "protocols" / "smoke.toml"
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from study.collect import collect_arrays, default_episodes, episode_start
-from study.evaluation.run import episode_plan
+from study.evaluation.plans import episode_plan
 from study.session.dialogue import session_episode_seed
 from study.tasks import TASK_NAMES, make_task
 

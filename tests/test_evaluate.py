@@ -16,16 +16,9 @@ import pytest
 from oracle import _counts
 
 from study.evaluation import metrics
-from study.evaluation.run import (
-    FIELDS,
-    EvalConfig,
-    conditional_targets,
-    episode_plan,
-    evaluate,
-    hypothesis_truths,
-    run_world,
-    targets,
-)
+from study.evaluation.plans import episode_plan, run_world
+from study.evaluation.run import FIELDS, EvalConfig, evaluate
+from study.evaluation.truths import conditional_targets, hypothesis_truths, targets
 from study.tasks import make_task
 
 N = 120  # 120 · p is an integer for p in {1/6, 1/2, 1}

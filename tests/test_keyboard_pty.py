@@ -19,8 +19,7 @@ from participants.keylog import KeyLogHeader, KeyLogWriter, read_keylog
 from participants.replay import ReplayParticipant
 from study.cli import main as cli_main
 from study.session.dialogue import run_episodes, session_episode_seed
-from study.tasks import make_task
-from study.tasks.robot import make_policy
+from study.tasks import make_policy, make_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PROMPT_RE = re.compile(r"\[episode (\d+) step (\d+)\] Robot asks \((\w+)\)[^\n]*\n"

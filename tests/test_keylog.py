@@ -222,8 +222,7 @@ def test_empty_file_and_missing_file(tmp_path):
                                        .glob("*.jsonl")), ids=lambda p: p.stem)
 def test_shipped_pilot_logs_replay_to_their_recorded_results(tmp_path, log):
     from study.session.dialogue import run_episodes
-    from study.tasks import make_task
-    from study.tasks.robot import make_policy
+    from study.tasks import make_policy, make_task
 
     kl = read_keylog(log)
     assert kl.header.participant in ("P11", "P12") and len(kl.header.seeds["episodes"]) == 4

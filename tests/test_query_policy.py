@@ -267,12 +267,11 @@ def test_active_protocol():
 
 
 def test_existing_protocols_are_unchanged():
-    from study.session.query_policy import result_fields
-    from study.session.runner import RESULT_FIELDS
+    from study.results import DIALOGUE_FIELDS, SESSION_FIELDS, session_fields
 
     for name in ("pilot", "smoke"):
         p = load_protocol(ROOT / "protocols" / f"{name}.toml")
-        assert not p.query_design and result_fields(p, RESULT_FIELDS) == RESULT_FIELDS
+        assert not p.query_design and session_fields(p.query_design) == SESSION_FIELDS + DIALOGUE_FIELDS
         for i, spec in enumerate(p.participants):
             plan = p.episode_plan(i, "fetch_tool")
             assert [(e.episode, e.prompt_episode, e.seed, e.pose) for e in plan] == \
@@ -345,7 +344,7 @@ def tiny_models(tmp_path_factory) -> Path:
 
 
 def test_tiny_active_session(tiny_models, tmp_path):
-    from study.recording.writer import read_entities
+    from study.recording.verify import read_entities
     from study.session.runner import run_study
 
     text = (ROOT / "protocols" / "active.toml").read_text()

@@ -22,7 +22,7 @@ import pytest
 
 from study.cli import main
 from study.errors import UserError
-from study.recording.writer import verify_recording
+from study.recording.verify import verify_recording
 from study.session.executors import NODE_IP_ENV, driver_address, ray_installed
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -239,8 +239,8 @@ def test_worker_gets_only_the_model_files_it_needs(ckpt, local, tmp_path):
     """No shared filesystem: what a worker is sent is enough to load every model (a copy of just
     those files is a complete models folder), and none of the driver's paths are needed."""
     from study.session.executors import model_files
+    from study.session.models import check_models
     from study.session.protocol import load_protocol
-    from study.session.runner import check_models
 
     files = model_files(ckpt, load_protocol(SMOKE))
     copy = tmp_path / "models"

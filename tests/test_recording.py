@@ -13,19 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.recording.writer import (
-    MEASURES,
+from study.recording.blueprint import default_blueprint
+from study.recording.layout import BELIEFS
+from study.recording.verify import (
     RecordingError,
-    SessionRecording,
-    default_blueprint,
-    dialog_entry,
-    mosaic,
     read_entities,
     read_properties,
     read_rows,
     repair_recording,
     verify_recording,
 )
+from study.recording.writer import SessionRecording, dialog_entry, mosaic
 from study.tasks import make_task
 from study.tasks.snapshot import scene_snapshot
 
@@ -61,7 +59,7 @@ def write_session(path: Path, seed: int = 0, forever: bool = False) -> dict[str,
                     methods = {m: {"robot_belief": rng.dirichlet(np.ones(n)), "human_belief": rng.dirichlet(np.ones(n)),
                                    "human_views": rng.integers(0, 256, (5, 64, 64, 3), dtype=np.uint8)}
                                for m in METHODS}
-                    kl = {ms: {m: float(rng.gamma(1.0)) for m in METHODS} for ms in MEASURES}
+                    kl = {ms: {m: float(rng.gamma(1.0)) for m in METHODS} for ms in BELIEFS}
                     clock += float(rng.uniform(0.5, 3.0))
                     g = rec.log_step(name, 0, step, scene_snapshot(task), methods, kl, dialog, session_time=clock)
                     occupied.setdefault(name, []).append(g)
@@ -82,10 +80,10 @@ def per_step_entities(task: str) -> list[str]:
     p = f"/{task}"
     ents = [f"{p}/cameras/{c}" for c in ("robot", "human", "world")]
     ents += [f"{p}/world/cameras/{c}/image" for c in ("robot", "human", "world")]
-    ents += [f"{p}/truth/{ms}" for ms in MEASURES]
+    ents += [f"{p}/truth/{ms}" for ms in BELIEFS]
     for m in METHODS:
-        ents += [f"{p}/methods/{m}/{ms}" for ms in MEASURES] + [f"{p}/methods/{m}/human_view"]
-        ents += [f"{p}/metrics/kl/{ms}/{m}" for ms in MEASURES]
+        ents += [f"{p}/methods/{m}/{ms}" for ms in BELIEFS] + [f"{p}/methods/{m}/human_view"]
+        ents += [f"{p}/metrics/kl/{ms}/{m}" for ms in BELIEFS]
     return ents
 
 
@@ -195,7 +193,7 @@ def test_blueprint_shows_what_the_session_logs(session):
             assert any(e == origin or e.startswith(origin + "/") for e in found), f"{v.name}: nothing logged at {origin}"
         origins = {str(v.origin) for v in views}
         for m in METHODS:
-            assert {f"/{task}/methods/{m}/{ms}" for ms in MEASURES} | {f"/{task}/methods/{m}/human_view"} <= origins
+            assert {f"/{task}/methods/{m}/{ms}" for ms in BELIEFS} | {f"/{task}/methods/{m}/human_view"} <= origins
 
 
 def test_snapshot_geometry():

@@ -26,6 +26,7 @@ from study.evaluation.classifiers import (
     load_stored_classifier,
 )
 from study.models import shipped
+from study.models.export import check_export_targets
 
 TASK = "fetch_tool"
 
@@ -426,8 +427,8 @@ def test_outputs_of_our_own_are_accepted(tmp_path):
     shipped.write_model(tmp_path / "m", TASK, "leapt_gru", _tensors(), {"kind": "world_model"})
     save_dataset(make_dataset(episodes=1, T=2, size=8), tmp_path / "m" / TASK / shipped.HELDOUT_DIR)
     with pytest.raises(UserError):  # a held-out folder without the export's fields is not ours
-        shipped.check_export_targets(tmp_path / "m", TASK)
+        check_export_targets(tmp_path / "m", TASK)
     ds = make_dataset(episodes=1, T=2, size=8)
     ds.manifest["source_checksum"] = "x"
     save_dataset(ds, tmp_path / "m" / TASK / shipped.HELDOUT_DIR)
-    shipped.check_export_targets(tmp_path / "m", TASK)
+    check_export_targets(tmp_path / "m", TASK)

@@ -20,7 +20,7 @@ from reliability_env import one_sentence
 
 from study import outputs
 from study.cli import main
-from study.recording.writer import verify_recording
+from study.recording.verify import verify_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"

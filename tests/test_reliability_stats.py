@@ -13,7 +13,9 @@ import pytest
 from reliability_env import one_sentence
 from statsmodels.stats.anova import AnovaRM
 
-from study.analysis.stats import analyze, prepare, rm_anova
+from study.analysis.anova import rm_anova
+from study.analysis.stats import analyze
+from study.analysis.tables import prepare
 from study.cli import main
 
 

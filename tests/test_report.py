@@ -12,7 +12,8 @@ import pytest
 from demo_results import write_demo_results
 from scipy import stats as sps
 
-from study.analysis.report import step_curves, write_report
+from study.analysis.report import write_report
+from study.analysis.report_figures import step_curves
 from study.cli import main
 from study.errors import UserError
 

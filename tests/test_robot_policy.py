@@ -8,9 +8,8 @@ import pytest
 
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study.session.dialogue import ROW_FIELDS, run_dialogue_episode
-from study.tasks import make_task
+from study.tasks import make_policy, make_task
 from study.tasks.fetch_tool_policy import FetchToolPolicy
-from study.tasks.robot import make_policy
 from study.tasks.table_assembly_policy import TableAssemblyPolicy
 
 TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine",

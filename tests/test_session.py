@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from study.cli import main
-from study.recording.writer import read_entities, verify_recording
+from study.recording.verify import read_entities, verify_recording
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"
@@ -135,7 +135,8 @@ def test_each_step_carries_its_dialogue(finished):
     """query, answer, honest_answer and response_time: one exchange per step, the same on every
     row of that step, empty where the robot asked nothing; a participant without noise always
     answers honestly, the noisy one (error_rate 0.2, coarse_rate 0.3) not always."""
-    from study.session.runner import DIALOGUE_FIELDS, RESULT_FIELDS
+    from study.results import DIALOGUE_FIELDS
+    from study.results import SESSION_FIELDS as RESULT_FIELDS
 
     df = pd.read_csv(finished / "results.csv", keep_default_na=False, dtype=str)
     assert tuple(df.columns) == RESULT_FIELDS + DIALOGUE_FIELDS

@@ -18,9 +18,8 @@ import numpy as np
 import pytest
 from oracle import _counts
 
-import leapt.live
 from study.evaluation import metrics
-from study.session import runner as session
+from study.session import participant as session
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 120  # 120 · p is an integer for every belief these episodes reach (1/13 excepted: see below)
@@ -79,9 +78,10 @@ class PixelClassifier:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> list[dict]:
     mp = pytest.MonkeyPatch()
-    resources = (SimpleNamespace(models=dict(MODES), perspective=None), PixelClassifier())
-    mp.setattr(session, "_task_resources", lambda task, methods, checkpoints: resources)
-    mp.setattr(leapt.live, "LiveBelief", ReferenceMethod)
+    models = SimpleNamespace(models=dict(MODES), perspective=None)
+    mp.setattr(session, "task_models", lambda task, methods, checkpoints, preset=None: models)
+    mp.setattr(session, "classifier", lambda task, view, checkpoints: PixelClassifier())
+    mp.setattr(session, "LiveBelief", ReferenceMethod)
     out = tmp_path_factory.mktemp("oracle")
     protocol = out / "smoke.toml"
     protocol.write_text((ROOT / "protocols" / "smoke.toml").read_text().replace("particles = 8", f"particles = {N}"))

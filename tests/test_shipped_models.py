@@ -19,10 +19,12 @@ import numpy as np
 import pytest
 import torch
 
-from leapt.models.base import ModelConfig, config_read
+import study.tasks
+from leapt.config import ModelConfig, config_read
 from leapt.train import evaluate, read_checkpoint
 from study.cli import main
 from study.models import shipped
+from study.models.export import export_task
 from study.tasks import TASK_NAMES, make_task, model_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,6 +56,14 @@ def _specs(task: str = TASK):
     finally:
         t.close()
 
+
+
+def _code_model_config(monkeypatch, fn) -> None:
+    """Pretend the code's model config changed: every loader that checks it reads `fn`."""
+    import study.models.store
+
+    for module in (study.tasks, shipped, study.models.store):
+        monkeypatch.setattr(module, "model_config", fn)
 
 def test_export_writes_weights_only_files_and_full_sidecars(env):
     folder, ckpt = env["models"] / TASK, env["ckpt"]
@@ -161,11 +171,9 @@ def test_a_consistently_replaced_weights_file_still_fails_its_content_check(copy
 
 
 def test_changed_model_config_makes_them_stale_naming_make_models(env, monkeypatch):
-    import study.tasks
-
     real = study.tasks.model_config
-    monkeypatch.setattr(study.tasks, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "hidden": 96,
-                                                                                       "channels": tuple(real(task).channels)}))
+    _code_model_config(monkeypatch, lambda task: type(real(task))(**{**real(task).to_dict(), "hidden": 96,
+                                                                     "channels": tuple(real(task).channels)}))
     with pytest.raises(shipped.ShippedModelError) as err:
         shipped.load_world(env["models"], TASK, "leapt_transformer", _specs())
     msg = str(err.value)
@@ -175,11 +183,8 @@ def test_changed_model_config_makes_them_stale_naming_make_models(env, monkeypat
 
 
 def test_a_leapt_only_setting_leaves_the_baselines_and_d_chi_current(env, monkeypatch):
-    import study.tasks
-
     real = study.tasks.model_config
-    monkeypatch.setattr(study.tasks, "model_config",
-                        lambda task: replace(real(task), entropy_bonus=real(task).entropy_bonus + 1.0))
+    _code_model_config(monkeypatch, lambda task: replace(real(task), entropy_bonus=real(task).entropy_bonus + 1.0))
     for name in ("baseline_s", "baseline_d", "perspective"):
         shipped.load_world(env["models"], TASK, name, _specs())
     with pytest.raises(shipped.ShippedModelError, match=r"stale.*\['entropy_bonus'\]"):
@@ -204,16 +209,14 @@ def test_a_setting_added_since_the_export_reads_as_its_default(env, tmp_path):
 
 
 def test_changed_architecture_makes_them_stale(env, monkeypatch):
-    import leapt.train
-
-    real = leapt.train.build_module
+    real = shipped.build_module
 
     def grown(method, specs, cfg):
         module = real(method, specs, cfg)
         module.extra_head = torch.nn.Linear(4, 4)  # a code change that adds parameters
         return module
 
-    monkeypatch.setattr(leapt.train, "build_module", grown)
+    monkeypatch.setattr(shipped, "build_module", grown)  # what the loader builds the shipped weights into
     with pytest.raises(shipped.ShippedModelError, match="architecture.*make models"):
         shipped.load_world(env["models"], TASK, "baseline_d", _specs())
 
@@ -261,11 +264,9 @@ def test_a_raw_training_folder_is_accepted_and_checked_the_same_way(env, monkeyp
     models = load_task_models(TASK, ["leapt_gru"], _specs(), env["ckpt"], preset="pilot")
     assert set(models.models) == {"leapt_gru"} and models.perspective is not None
     assert load_classifier(TASK, "ego", env["ckpt"]).view == "ego"
-    import study.tasks
-
     real = study.tasks.model_config
-    monkeypatch.setattr(study.tasks, "model_config", lambda task: type(real(task))(**{**real(task).to_dict(), "s_dim": 8,
-                                                                                       "channels": tuple(real(task).channels)}))
+    _code_model_config(monkeypatch, lambda task: type(real(task))(**{**real(task).to_dict(), "s_dim": 8,
+                                                                     "channels": tuple(real(task).channels)}))
     from study.errors import UserError
 
     with pytest.raises(UserError, match="stale.*s_dim.*leapt-study train --preset pilot"):
@@ -278,12 +279,12 @@ def test_export_refuses_unfinished_or_missing_checkpoints(env, tmp_path):
     shutil.copytree(env["root"] / "data", tmp_path / "data")
     (src / "classifiers" / f"{TASK}_ego.pt").unlink()
     with pytest.raises(shipped.ShippedModelError, match="classifiers train"):
-        shipped.export_task(TASK, src, tmp_path / "out", log=None)
+        export_task(TASK, src, tmp_path / "out", log=None)
     ck = torch.load(src / TASK / "baseline_d.pt", weights_only=True)
     ck["finished"] = False
     torch.save(ck, src / TASK / "baseline_d.pt")
     with pytest.raises(shipped.ShippedModelError, match="has not finished"):
-        shipped.export_task(TASK, src, tmp_path / "out", log=None)
+        export_task(TASK, src, tmp_path / "out", log=None)
 
 
 # ---- the shipped set itself ---------------------------------------------------------------------

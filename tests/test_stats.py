@@ -12,7 +12,8 @@ from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
 from study.analysis import apa
-from study.analysis.stats import adjust_p, analyze
+from study.analysis.posthoc import adjust_p
+from study.analysis.stats import analyze
 from study.cli import main
 
 # Field, A. (2009). Discovering Statistics Using SPSS (3rd ed.), ch. 13, Bushtucker.dat:

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from study.analysis.stats import analyze, read_csv
+from study.analysis.stats import analyze
+from study.analysis.tables import read_csv
 from study.cli import main
 from study.errors import UserError
 

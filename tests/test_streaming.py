@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from study.cli import main
-from study.recording import writer as recording
+from study.recording import verify, viewer
+from study.recording.writer import recording_id
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"
@@ -62,23 +63,23 @@ def _stop(proc) -> None:
 
 
 def _check_received(received: Path, out: Path, participants: list[str]) -> None:
-    stores = recording.read_stores(received)
+    stores = verify.read_stores(received)
     for pid in participants:
-        rid = recording.recording_id("smoke", pid)
+        rid = recording_id("smoke", pid)
         assert rid in stores, f"the server received no recording of {pid}: {sorted(stores)}"
-        local = recording.read_rows(out / f"{pid}.rrd")
+        local = verify.read_rows(out / f"{pid}.rrd")
         got = stores[rid]
         # every entity of the file arrived, with the same rows (images, beliefs, KL, dialogue ...)
         assert set(local) == set(got), sorted(set(local) ^ set(got))
         differ = [e for e in local if local[e] != got[e]]
         assert not differ, differ[:5]
         assert len(got[f"/{TASK}/methods/leapt_gru/human_belief"]) == 5  # T = 5 steps
-    assert recording.blueprint_count(received) >= 1  # the default blueprint went to the viewer too
+    assert verify.blueprint_count(received) >= 1  # the default blueprint went to the viewer too
 
 
 def test_connect_streams_the_whole_session_to_a_loopback_server(models, tmp_path):
     received = tmp_path / "received.rrd"
-    url, proc = recording.spawn_viewer(save=received)
+    url, proc = viewer.spawn_viewer(save=received)
     try:
         port = int(url.rsplit(":", 1)[1].split("/")[0])
         listening = _listeners(port)
@@ -89,21 +90,21 @@ def test_connect_streams_the_whole_session_to_a_loopback_server(models, tmp_path
     finally:
         _stop(proc)
     for pid in ("S01", "S02"):
-        recording.verify_recording(out / f"{pid}.rrd")  # the files are complete as without streaming
-        assert recording.blueprint_count(out / f"{pid}.rrd") >= 1
+        verify.verify_recording(out / f"{pid}.rrd")  # the files are complete as without streaming
+        assert verify.blueprint_count(out / f"{pid}.rrd") >= 1
     _check_received(received, out, ["S01", "S02"])
 
 
 def test_viewer_flag_spawns_a_viewer_and_streams_to_it(models, tmp_path, monkeypatch, capsys):
     received, spawned = tmp_path / "viewer.rrd", []
-    real = recording.spawn_viewer
+    real = viewer.spawn_viewer
 
     def headless_viewer(port=None, **kwargs):  # the same spawn path, a window-less server instead of a window
         url, proc = real(port, save=received)
         spawned.append(proc)
         return url, proc
 
-    monkeypatch.setattr(recording, "spawn_viewer", headless_viewer)
+    monkeypatch.setattr(viewer, "spawn_viewer", headless_viewer)
     out = tmp_path / "study"
     try:
         assert main(["run", str(_protocol(tmp_path, participants=1)), "--out", str(out), "--models", str(models),
@@ -119,7 +120,7 @@ def test_viewer_flag_spawns_a_viewer_and_streams_to_it(models, tmp_path, monkeyp
 
 
 def test_viewer_command_binds_to_loopback():
-    for cmd in (recording.viewer_command(9000), recording.viewer_command(9000, save="x.rrd")):
+    for cmd in (viewer.viewer_command(9000), viewer.viewer_command(9000, save="x.rrd")):
         assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
 
 
@@ -133,10 +134,10 @@ def test_bad_connect_address_exits_2(value, tmp_path, capsys):
 
 
 def test_connect_with_no_viewer_listening_exits_2(tmp_path, capsys):
-    port = recording.free_port()
+    port = viewer.free_port()
     assert main(["run", str(_protocol(tmp_path)), "--out", str(tmp_path / "never"), "--connect", str(port)]) == 2
     assert "no Rerun viewer listens" in capsys.readouterr().err
-    assert recording.grpc_url(str(port)) == f"rerun+http://127.0.0.1:{port}/proxy"
+    assert viewer.grpc_url(str(port)) == f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 def test_view_opens_every_recording_with_the_default_blueprint(tmp_path, capsys):
@@ -151,7 +152,7 @@ def test_view_opens_every_recording_with_the_default_blueprint(tmp_path, capsys)
     cmd = capsys.readouterr().out.strip().split()
     assert cmd[cmd.index("--bind") + 1] == "127.0.0.1"
     assert str(folder / "P01.rrd") in cmd and str(folder / "P02.rrd") in cmd and str(folder / "blueprint.rbl") in cmd
-    assert recording.blueprint_count(folder / "blueprint.rbl") == 1
+    assert verify.blueprint_count(folder / "blueprint.rbl") == 1
 
 
 def test_view_of_a_folder_without_recordings_exits_2(tmp_path, capsys):

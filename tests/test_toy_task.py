@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from study.cli import main
-from study.recording.writer import read_entities, verify_recording
+from study.recording.verify import read_entities, verify_recording
 
 TOY = "toy_ball"
 METHODS = ["leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"]

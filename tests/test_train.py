@@ -89,15 +89,23 @@ def test_split_holds_out_episodes():
     assert len(va) == 1 and len(tr) == 9 and not set(tr) & set(va)
 
 
-def test_presets():
-    assert train_preset("fetch_tool", "paper").epochs == 400
-    assert train_preset("table_assembly", "paper").epochs == 700
-    assert train_preset("false_belief", "paper").episodes == 30
-    assert train_preset("fetch_tool", "pilot").epochs < 400
-    assert model_config("false_belief").prior_prev_h  # the robot's own swap moves the hidden state
-    assert not model_config("table_assembly").prior_prev_h and not model_config("fetch_tool").prior_prev_h
+def test_every_task_declares_both_presets_at_its_own_episode_length():
+    """A task's presets are its own declaration (study.tasks): both exist, name themselves, match
+    the task's episode length, and its model settings are fields of ModelConfig."""
+    from leapt.presets import PRESETS
+    from study.tasks import task_class, task_names
+
+    for name in task_names():
+        cls = task_class(name)
+        assert set(cls.presets) == set(PRESETS), name
+        for preset in PRESETS:
+            got = train_preset(name, preset)
+            assert got.name == preset and got.T == cls.T and got.episodes > 0 and got.epochs > 0, (name, preset)
+        assert model_config(name) == ModelConfig(**cls.model_settings)
     with pytest.raises(ValueError, match="preset"):
         train_preset("fetch_tool", "huge")
+    with pytest.raises(ValueError, match="unknown task"):
+        train_preset("no_such_task", "pilot")
 
 
 def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attempt(tmp_path, monkeypatch):

@@ -13,7 +13,7 @@ import os
 import pytest
 from test_recording import TASKS, write_session  # tests/ is on sys.path (no package)
 
-from study.recording.writer import viewer_check
+from study.recording.viewer import viewer_check
 
 ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
 

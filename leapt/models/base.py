@@ -8,92 +8,16 @@ observation y is role ``complete``. Roles ``other_*``, ``label`` and ``truth`` a
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
 
 import torch
 from torch import Tensor, nn
 
+from leapt.config import ModelConfig
 from leapt.inference import build_inference
 from leapt.nets import ConvDecoder, MultiEncoder, image_target, mlp, output_to_image, sum_sq
 from leapt.spec import ModalitySpec
 
 INPUT_ROLES = ("ego", "pose", "message", "query", "action")
-
-
-@dataclass
-class ModelConfig:
-    """Sizes and loss weights. Defaults are the CPU-sized model of SPEC §4."""
-
-    channels: tuple[int, ...] = (16, 32, 64, 64)  #: conv channels per stage (64 -> 4 pixels)
-    embed: int = 128  #: width of each modality embedding
-    hidden: int = 128  #: MLP width and inference-network width
-    s_dim: int = 16  #: Gaussian latent s (LEAPT) / z (baselines)
-    h_groups: int = 1  #: one categorical group can hold an exact posterior over a few classes
-    h_classes: int = 16
-    heads: int = 4  #: transformer heads
-    layers: int = 2  #: transformer layers
-    max_len: int = 16  #: longest episode the transformer accepts
-    unimix: float = 0.01  #: uniform floor on categorical probabilities
-    kl_dyn: float = 0.5  #: KL balancing, dynamics side (s / z)
-    kl_rep: float = 0.1  #: KL balancing, representation side (s / z)
-    free_nats: float = 1.0  #: per step, for s / z
-    h_kl_dyn: float = 2.0  #: h prior side: no free nats (the target KL after an answer is < 1 nat)
-    h_kl_rep: float = 0.1
-    h_rep_free: float = 1.0
-    entropy_bonus: float = 20.0  #: weight on the batch-marginal entropy of q(h | y)
-    confidence_bonus: float = 10.0  #: weight on minus the per-sample entropy of q(h | y) (20 collapsed to 2 codes, 5 stayed uniform)
-    y_detach_s: bool = True  #: LEAPT: decode y from [stop-grad(s), h] (else s memorised y and h collapsed)
-    prior_prev_h: bool = False  #: feed h_{t-1} to p(h_t | ...) (tasks whose hidden state moves with actions)
-    h_prev_dropout: float = 0.5  #: dropout on h_{t-1} in the h prior when it is fed
-    prior_feat: bool = False  #: LEAPT: the h prior also reads the inference network's output (the ego history)
-    y_drop: float = 0.5  #: Baseline-S: probability that an episode's y inputs are zeroed
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["channels"] = list(self.channels)
-        return d
-
-    @staticmethod
-    def from_dict(d: dict) -> ModelConfig:
-        known = {f.name for f in fields(ModelConfig)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown model config fields {unknown}")
-        d = dict(d)
-        if "channels" in d:
-            d["channels"] = tuple(d["channels"])
-        return ModelConfig(**d)
-
-
-#: Settings that only LEAPT's h part reads, and one only Baseline-S reads: a change to them
-#: leaves the other methods' trained models (and d_chi) current.
-LEAPT_ONLY = ("h_groups", "h_classes", "unimix", "h_kl_dyn", "h_kl_rep", "h_rep_free", "entropy_bonus",
-              "confidence_bonus", "y_detach_s", "prior_prev_h", "h_prev_dropout", "prior_feat")
-BASELINE_S_ONLY = ("y_drop",)
-
-
-def config_read(method: str, d: dict) -> dict:
-    """The settings of config dict ``d`` that ``method`` (a world model or ``perspective``) reads,
-    with fields added since ``d`` was written filled in at their defaults (a model made before a
-    field existed was built as its default says). A dict that is not a config comes back as is,
-    for the caller to report as different."""
-    try:
-        full = ModelConfig.from_dict(d).to_dict()
-    except (TypeError, ValueError):
-        return d
-    skip = set()
-    if not method.startswith("leapt_"):
-        skip.update(LEAPT_ONLY)
-    if method != "baseline_s":
-        skip.update(BASELINE_S_ONLY)
-    return {k: v for k, v in full.items() if k not in skip}
-
-
-def config_diff(method: str, have: dict, want: dict) -> list[str]:
-    """The settings ``method`` reads in which stored config ``have`` differs from ``want`` (the
-    code's): empty when a model trained with ``have`` is current."""
-    have, want = config_read(method, have), config_read(method, want)
-    return sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
 
 
 def flat_dim(specs: list[ModalitySpec]) -> int:

@@ -1,7 +1,7 @@
 """The DV by what the participant answered: steps after an honest answer, after any other answer
 (a wrong or coarse one: the participant's noise), and steps where the robot asked nothing.
 
-A session's `results.csv` carries each step's dialogue (`study.session.runner.DIALOGUE_FIELDS`); a
+A session's `results.csv` carries each step's dialogue (`study.results.DIALOGUE_FIELDS`); a
 results table without those columns (an earlier session) has no such breakdown.
 """
 

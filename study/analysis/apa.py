@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from study.analysis.stats import RMAnalysis
+    from study.analysis.rm_results import RMAnalysis
 
 CONDITION_NAMES: dict[str, str] = {}
 

@@ -45,7 +45,7 @@ def export(args: argparse.Namespace) -> int:
     """Export, then print the folder's size against the 40 MB limit (exit 1 above it)."""
     import torch
 
-    from study.models import shipped
+    from study.models.export import export_task
 
     torch.set_num_threads(1)
     tasks = _tasks(args.task)
@@ -55,7 +55,7 @@ def export(args: argparse.Namespace) -> int:
     if not src.is_dir():
         raise UserError(f"--from {src}: no such training folder; train with `leapt-study train --preset pilot --task T` first")
     for task in tasks:
-        shipped.export_task(task, src, out, Path(args.data) if args.data else None, dtype=args.dtype)
+        export_task(task, src, out, Path(args.data) if args.data else None, dtype=args.dtype)
     return _print_size(out)
 
 

@@ -50,8 +50,7 @@ def protocol_checksum(path: Path | None) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the live session; returns the exit code."""
-    from study.tasks import make_task, study_task_names
-    from study.tasks.robot import make_policy
+    from study.tasks import make_policy, make_task, study_task_names
 
     if args.task not in study_task_names():
         raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(study_task_names())}")

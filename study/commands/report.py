@@ -6,8 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from study.analysis.report import load_session, recording_problems, write_report
-from study.analysis.stats import PADJUST_METHODS
+from study.analysis.posthoc import PADJUST_METHODS
+from study.analysis.report import write_report
+from study.analysis.report_load import load_session, recording_problems
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the study; print where the recordings and report are and how to open them."""
     from study.errors import UserError
-    from study.recording.writer import grpc_url, spawn_viewer, viewer_listening
+    from study.recording.viewer import grpc_url, spawn_viewer, viewer_listening
     from study.session.protocol import MAX_SEED
     from study.session.runner import run_study
 

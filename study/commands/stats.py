@@ -8,7 +8,10 @@ import sys
 from pathlib import Path
 
 from study.analysis import apa
-from study.analysis.stats import PADJUST_METHODS, SCHEMA, RMAnalysis, analyze, read_csv
+from study.analysis.posthoc import PADJUST_METHODS
+from study.analysis.rm_results import SCHEMA, RMAnalysis
+from study.analysis.stats import analyze
+from study.analysis.tables import read_csv
 from study.errors import UserError
 from study.outputs import atomic_write, check_output_file
 

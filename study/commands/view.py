@@ -35,7 +35,7 @@ def study_layout(folder: Path, recordings: list[Path]) -> tuple[list[str], list[
         except (json.JSONDecodeError, KeyError, TypeError):
             raise UserError(f"{manifest}: not a session manifest (fields `methods` and `tasks`); "
                             "re-run the study or delete the file") from None
-    from study.recording.writer import read_properties
+    from study.recording.verify import read_properties
 
     props = read_properties(recordings[0]).get("session", {})
     methods, tasks = props.get("methods"), props.get("tasks")
@@ -46,7 +46,9 @@ def study_layout(folder: Path, recordings: list[Path]) -> tuple[list[str], list[
 
 def run(args: argparse.Namespace) -> int:
     """Write the blueprint and start (or print) `rerun --bind 127.0.0.1 DIR/*.rrd DIR/blueprint.rbl`."""
-    from study.recording.writer import LOOPBACK, rerun_executable, write_blueprint
+    from study.recording.blueprint import write_blueprint
+    from study.recording.verify import rerun_executable
+    from study.recording.viewer import LOOPBACK
 
     folder = Path(args.folder)
     if not folder.is_dir():

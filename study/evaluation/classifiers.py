@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from leapt.train import load_error
 from study.outputs import atomic_write
 from study.tasks import Task, make_task, task_class, task_names
 
@@ -139,7 +140,6 @@ class Classifier:
     @classmethod
     def load(cls, path: str | Path) -> Classifier:
         """Read a checkpoint; ValueError if it is corrupt or of another format."""
-        from leapt.train import load_error
 
         try:
             ck = torch.load(Path(path), map_location="cpu", weights_only=True)
@@ -275,7 +275,6 @@ def checkpoint_path(task_name: str, view: str, root: str | Path = DEFAULT_ROOT) 
 def load_stored_classifier(task_name: str, view: str, root: str | Path = DEFAULT_ROOT) -> Classifier:
     """The stored classifier of `task_name`/`view` under `root`, load only: a ValueError (one
     sentence naming `leapt-study classifiers train`) when it is missing, corrupt or stale."""
-    from study.tasks import task_class
 
     path = checkpoint_path(task_name, view, root)
     hint = f"train it with `leapt-study classifiers train --task {task_name} --out {Path(root)}`"
@@ -304,7 +303,6 @@ def load_or_train_classifier(task_name: str, view: str, root: str | Path = DEFAU
             if log:
                 log(f"{path}: {err}; retraining")
         else:
-            from study.tasks import task_class
 
             if clf.task == task_name and clf.view == view and clf.classes == list(task_class(task_name).label_classes):
                 return clf

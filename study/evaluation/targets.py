@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-LIMIT = "bayes_limit"  # the exact-sampler row of study.evaluation.run
+from study.evaluation.episode import LIMIT  # the exact-sampler row
+from study.tasks import task_class
+
 LEAPT = ("leapt_transformer", "leapt_gru")
 BASELINES = ("baseline_s", "baseline_d")
 WIN_TARGET = 0.8
@@ -51,7 +53,6 @@ def target_figures(df: pd.DataFrame) -> dict[str, float]:
 
 def gap_target(task: str) -> float:
     """The task's target for belief-PT KL minus the exact-sampler limit (`Task.gap_target`)."""
-    from study.tasks import task_class
 
     return task_class(task).gap_target
 

@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from leapt.data import to_batch
+
 PURITY = 0.9  #: a code belongs to a class when this share of its frames are of that class
 RECON_ACCURACY = 0.9  #: posterior reconstructions that must be classified correctly
 
@@ -68,7 +70,6 @@ def codebook_purity(codes: np.ndarray, labels: np.ndarray, classes: list[str]) -
 def check_world_model(method: str, model, ds, episodes: np.ndarray, clf, held_out: dict[str, float],
                       batch: int = 16) -> ModelCheck:
     """Codebook purity and posterior reconstruction accuracy of a world model."""
-    from leapt.data import to_batch
 
     classes = list(ds.manifest["label_classes"])
     key = _label_key(ds.arrays)

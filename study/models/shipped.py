@@ -19,8 +19,8 @@ Staleness: a model is stale, and refused with a sentence naming `make models`, w
 model config (`study.tasks.model_config`), the task's modalities, the parameter layout the code
 builds (``architecture``) or ``leapt.__version__`` differ from what the sidecar records.
 
-The exporter converts finished training checkpoints (`checkpoints/<task>/<method>.pt`,
-`checkpoints/classifiers/<task>_<view>.pt`) into this layout: `leapt-study models export`.
+The exporter (`study.models.export`) converts finished training checkpoints into this layout:
+`leapt-study models export`.
 """
 
 from __future__ import annotations
@@ -28,14 +28,22 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+import leapt
+from leapt.config import config_diff
+from leapt.data import roles_read
+from leapt.dataset_io import DatasetError, load_dataset
+from leapt.models import ModelConfig
+from leapt.spec import ModalitySpec
+from leapt.train import build_module, evaluate
 from study.errors import UserError
+from study.evaluation.classifiers import Classifier, SmallCNN
+from study.tasks import model_config, task_class
 
 FORMAT = "leapt-shipped/1"
 DEFAULT_FOLDER = Path("models/pilot")
@@ -220,13 +228,6 @@ def _stale(side: Path, what: str, task: str, name: str, preset: str) -> ShippedM
 def check_world_current(sidecar: dict, side: Path, task: str, name: str, specs: list | None) -> nn.Module:
     """Raise when the code now builds another model than the sidecar describes; else return the
     freshly built (untrained) module of the code's config, ready for the weights."""
-    import leapt
-    from leapt.data import roles_read
-    from leapt.models import ModelConfig
-    from leapt.models.base import config_diff
-    from leapt.spec import ModalitySpec
-    from leapt.train import build_module
-    from study.tasks import model_config
 
     preset = str(sidecar.get("preset", "pilot"))
     if sidecar.get("leapt_version") != leapt.__version__:
@@ -276,8 +277,6 @@ def load_world(folder: Path, task: str, name: str, specs: list | None = None,
 
 def load_classifier(folder: Path, task: str, view: str):
     """A shipped evaluation classifier (`study.evaluation.classifiers.Classifier`), after every check."""
-    from study.evaluation.classifiers import Classifier, SmallCNN
-    from study.tasks import task_class
 
     name = classifier_name(view)
     sidecar, tensors = read_model(folder, task, name)
@@ -307,7 +306,6 @@ def load_classifier(folder: Path, task: str, view: str):
 
 def load_heldout(folder: Path, task: str):
     """The held-out episodes shipped with `task` (a `leapt.dataset_io.Dataset`)."""
-    from leapt.dataset_io import DatasetError, load_dataset
 
     path = Path(folder) / task / HELDOUT_DIR
     try:
@@ -318,7 +316,6 @@ def load_heldout(folder: Path, task: str):
 
 def world_figures(module: nn.Module, sample, sidecar: dict) -> dict[str, float]:
     """The held-out metrics of `module` on the shipped episodes, computed as training does."""
-    from leapt.train import evaluate
 
     settings = sidecar.get("preset_settings", {})
     out = evaluate(module, sample, np.arange(sample.episodes), int(settings.get("batch_size", 16)),
@@ -330,170 +327,6 @@ def world_figures(module: nn.Module, sample, sidecar: dict) -> dict[str, float]:
 def figures_agree(got: dict[str, float], want: dict[str, float], rtol: float = RTOL) -> list[str]:
     """Names of the metrics in `want` that `got` misses or does not reproduce within `rtol`."""
     return [k for k, v in want.items() if k not in got or abs(got[k] - v) > rtol * max(1.0, abs(v))]
-
-
-# ---- export ---------------------------------------------------------------------------------------
-def _training_dataset(data: Path, task: str, checksum: str, source: Path):
-    from leapt.dataset_io import DatasetError, load_dataset
-
-    try:
-        ds = load_dataset(data)
-    except DatasetError as err:
-        raise ShippedModelError(f"{err}; pass --data with the dataset {source} was trained on") from None
-    if ds.manifest.get("checksum") != checksum:
-        raise ShippedModelError(f"{data}: dataset checksum {str(ds.manifest.get('checksum'))[:12]} is not the "
-                                f"{checksum[:12]} that {source} was trained on; pass --data with that dataset")
-    return ds
-
-
-def export_task(task: str, src: Path, out: Path, data: Path | None = None, dtype: str = "bfloat16",
-                log: Callable[[str], None] | None = print) -> list[Path]:
-    """Convert the finished training checkpoints of `task` under `src` into the shipped layout
-    under `out`; returns the sidecars written. The dataset (default `<src>/../data/<task>`) gives
-    the held-out episodes that are shipped beside the weights."""
-    from leapt.data import TRAIN_ROLES
-    from leapt.dataset_io import Dataset, save_dataset
-    from leapt.models import ModelConfig
-    from leapt.spec import ModalitySpec
-    from leapt.train import CheckpointError, build_module, code_version, read_checkpoint
-    from study.evaluation.classifiers import Classifier, SmallCNN
-    from study.evaluation.classifiers import checkpoint_path as clf_path
-
-    if dtype not in ("bfloat16", "float32"):
-        raise ShippedModelError(f"--dtype {dtype!r} is not supported; use bfloat16 or float32")
-    src, out = Path(src), Path(out)
-    check_export_targets(out, task)
-    data = Path(data) if data is not None else src.parent / "data" / task
-    cks = {}
-    for name in WORLD_NAMES:
-        path = src / task / f"{name}.pt"
-        if not path.is_file():
-            raise ShippedModelError(f"{path}: missing; train it with `leapt-study train --preset pilot --task {task} --out {src / task}`")
-        try:
-            ck = read_checkpoint(path, task, name)
-        except CheckpointError as err:
-            raise ShippedModelError(f"{str(err).rstrip('.')} (with `leapt-study train --preset pilot --task {task}`)") from None
-        if not ck.get("finished") or not ck.get("history"):
-            raise ShippedModelError(f"{path}: training has not finished; run `leapt-study train --preset "
-                                    f"{ck.get('preset', {}).get('name', 'pilot')} --task {task}` (it resumes)")
-        cks[name] = (path, ck)
-    vals = {tuple(ck["val_episodes"]) for _, ck in cks.values()}
-    if len(vals) != 1:
-        raise ShippedModelError(f"{src / task}: the models were trained on different held-out splits; retrain them with one "
-                                f"`leapt-study train --preset pilot --task {task}`")
-    sums = {ck["dataset_checksum"] for _, ck in cks.values()}
-    if len(sums) != 1:
-        raise ShippedModelError(f"{src / task}: the models were trained on different datasets; retrain them with one "
-                                f"`leapt-study train --preset pilot --task {task}`")
-    first_path, first = cks[WORLD_NAMES[0]]
-    ds = _training_dataset(data, task, first["dataset_checksum"], first_path)
-    picked = np.asarray(sorted(first["val_episodes"])[:SAMPLE_EPISODES], dtype=np.int64)
-    keep = [s for s in ds.specs if s.role in TRAIN_ROLES]
-    sample = Dataset(keep, {s.name: ds.arrays[s.name][picked] for s in keep},
-                     {"task": task, "source_checksum": first["dataset_checksum"], "source_episodes": picked.tolist(),
-                      "source_seed": ds.manifest.get("seed"), "source_size": ds.episodes,
-                      "note": "held-out episodes of the training dataset, for re-checking the shipped models"})
-    save_dataset(sample, out / task / HELDOUT_DIR)
-    written = []
-    for name, (path, ck) in cks.items():
-        state = ck["state_dict"]
-        stored = {k: (v.to(torch.bfloat16) if dtype == "bfloat16" and v.is_floating_point() else v) for k, v in state.items()}
-        specs = [ModalitySpec.from_dict(d) for d in ck["specs"]]
-        cfg = ModelConfig.from_dict(ck["config"])
-        settings = dict(ck["preset"])
-        fresh = {"preset_settings": settings}
-        fp32 = build_module(name, specs, cfg)
-        fp32.load_state_dict(state)
-        shipped = build_module(name, specs, cfg)
-        shipped.load_state_dict(_float32(stored))
-        fig_fp32, fig_shipped = world_figures(fp32, sample, fresh), world_figures(shipped, sample, fresh)
-        off = figures_agree(fig_shipped, fig_fp32, BF16_RTOL)
-        if off:
-            raise ShippedModelError(f"{path}: in {dtype} its held-out {off} move by more than {BF16_RTOL:.0%} from float32; "
-                                    "export with --dtype float32")
-        last = ck["history"][-1]
-        sidecar = {
-            "kind": "perspective" if name == "perspective" else "world_model", "method": name,
-            "preset": settings.get("name"), "preset_settings": settings, "train_seed": ck["seed"], "epochs": ck["epochs"],
-            "config": ck["config"], "specs": ck["specs"], "dataset_checksum": ck["dataset_checksum"],
-            "code_version": ck["code_version"], "exported_with": code_version(), "leapt_version": ck["leapt_version"],
-            "architecture": architecture(state),
-            "source": {"file": str(path), "content_checksum": ck["content_checksum"], "steps": ck["step"]},
-            "heldout": {"metrics": last["val"], "episodes": len(ck["val_episodes"]), "epoch": last["epoch"],
-                        "train_wall_s": round(float(last.get("wall_s", 0.0)), 1),
-                        "sample": {"episodes": picked.tolist(), "metrics": fig_shipped, "metrics_float32": fig_fp32,
-                                   "rtol": RTOL}},
-        }
-        written.append(write_model(out, task, name, stored, sidecar))
-        if log:
-            shown = ", ".join(f"{k} {v:.3g}" for k, v in last["val"].items())
-            log(f"{task}/{name}: {written[-1]} (held-out: {shown})")
-    for view in CLASSIFIER_VIEWS:
-        path = clf_path(task, view, src / "classifiers")
-        name = classifier_name(view)
-        if not path.is_file():
-            raise ShippedModelError(f"{path}: missing; train it with `leapt-study classifiers train --task {task} --out {src / 'classifiers'}`")
-        try:
-            clf = Classifier.load(path)
-        except (ValueError, RuntimeError, KeyError) as err:
-            raise ShippedModelError(f"{str(err).splitlines()[0]}") from None
-        state = {k: v.detach().cpu() for k, v in clf.model.state_dict().items()}
-        if architecture(state) != architecture(SmallCNN(len(clf.classes)).state_dict()):
-            raise ShippedModelError(f"{path}: made for another classifier network than the code's; retrain it with "
-                                    f"`leapt-study classifiers train --task {task}`")
-        sidecar = {
-            "kind": "classifier", "view": view, "preset": "pilot", "classes": clf.classes, "train_seed": clf.seed,
-            "n_train": clf.n_train, "code_version": code_version(), "exported_with": code_version(),
-            "architecture": architecture(state), "source": {"file": str(path)},
-            "heldout": {"accuracy": clf.accuracy, "renders": clf.n_test, "render_seed": clf.seed + 10_000},
-        }
-        written.append(write_model(out, task, name, state, sidecar))
-        if log:
-            log(f"{task}/{name}: {written[-1]} (held-out accuracy {clf.accuracy:.4f} on {clf.n_test} renders)")
-    return written
-
-
-def _json_object(path: Path) -> dict | None:
-    try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return value if isinstance(value, dict) else None
-
-
-def _weights_format(path: Path) -> str | None:
-    """The `format` in a safetensors file's header metadata (None when it is no such file)."""
-    try:
-        with open(path, "rb") as f:
-            n = int.from_bytes(f.read(8), "little")
-            header = json.loads(f.read(n)) if 0 < n <= 1 << 24 else None
-    except (OSError, ValueError):
-        return None
-    meta = header.get("__metadata__") if isinstance(header, dict) else None
-    return meta.get("format") if isinstance(meta, dict) else None
-
-
-def check_export_targets(out: Path, task: str) -> None:
-    """Refuse, before anything is written, an export --out that is a file, or files under
-    `out/<task>/` that no export wrote: a sidecar of another format, weights without our header,
-    or a held-out folder whose manifest is not the one an export writes."""
-    from study.outputs import check_output_dir
-
-    check_output_dir(out, "--out")
-    folder = out / task
-    check_output_dir(folder / HELDOUT_DIR, "--out")
-    targets = []
-    for name in all_names():
-        side, weights = folder / f"{name}.json", folder / f"{name}.safetensors"
-        targets += [(side, (_json_object(side) or {}).get("format") == FORMAT),
-                    (weights, _weights_format(weights) == FORMAT)]
-    manifest = folder / HELDOUT_DIR / "manifest.json"
-    held_ours = "source_checksum" in (_json_object(manifest) or {})
-    targets += [(manifest, held_ours), (folder / HELDOUT_DIR / "data.npz", held_ours)]
-    for path, ours in targets:
-        if path.is_dir() or (path.exists() and not ours):
-            raise ShippedModelError(f"{path} exists and was not written by `leapt-study models export`; nothing was "
-                                    "changed; move it away or pass another --out")
 
 
 def folder_bytes(folder: Path) -> int:

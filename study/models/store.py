@@ -14,9 +14,12 @@ from pathlib import Path
 
 from torch import nn
 
+from leapt.config import config_diff
 from leapt.train import CheckpointError, load_checkpoint
 from study.errors import UserError
+from study.evaluation.classifiers import load_stored_classifier
 from study.models import shipped
+from study.tasks import model_config
 
 CHECKPOINTS = Path("checkpoints")  #: where `leapt-study train` writes (training checkpoints)
 DEFAULT_MODELS = shipped.DEFAULT_FOLDER  #: what run / evaluate / bench use unless told otherwise
@@ -48,8 +51,6 @@ def check_folder(root: Path) -> None:
 
 def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> tuple[nn.Module, str]:
     """A model from a raw training folder, held to the same rules as a shipped one."""
-    from leapt.models.base import config_diff
-    from study.tasks import model_config
 
     path = checkpoint_path(task, name, root)
     hint = f"train it with `leapt-study train --preset {preset or 'pilot'} --task {task}`"
@@ -89,7 +90,6 @@ def load_task_models(task: str, methods: list[str], specs, root: Path = DEFAULT_
 
 def load_classifier(task: str, view: str, root: Path = DEFAULT_MODELS):
     """The evaluation classifier of `task`/`view` from `root` (either format); never trains one."""
-    from study.evaluation.classifiers import load_stored_classifier
 
     root = Path(root)
     check_folder(root)

@@ -6,7 +6,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from leapt.data import split_episodes
+from leapt.dataset_io import DatasetError, load_dataset
+from leapt.train import CheckpointError, load_checkpoint, train
+from study.collect import collect_dataset
 from study.errors import UserError
+from study.evaluation.classifiers import Classifier, checkpoint_path
+from study.models.checks import check_perspective, check_world_model, format_table, write_checks
+from study.tasks import model_config, train_preset, train_seed
 
 
 def _bar(total: int, desc: str):
@@ -24,16 +31,11 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
     `seed=None` uses the preset's initialisation seed per method and split seed 0. Returns the
     loaded dataset (the check table reads the same one).
     """
-    from leapt.data import split_episodes
-    from leapt.dataset_io import DatasetError, load_dataset
-    from leapt.train import CheckpointError, train
-    from study.tasks import model_config, train_preset, train_seed
 
     preset = train_preset(task, preset_name)
     if not data.exists():
         if not collect_if_missing:
             raise UserError(f"{data}: no such dataset folder; collect one with `leapt-study collect --task {task} --out {data}`")
-        from study.collect import collect_dataset
 
         print(f"no dataset at {data}: collecting {preset.episodes} episodes of {task} first")
         collect_dataset(task, preset.episodes, seed or 0, data)
@@ -78,9 +80,6 @@ RESEED_STEP = 1000  #: the next initialisation seed is seed + RESEED_STEP (the s
 def _classes_without_code(task: str, method: str, ds, out: Path) -> list[str]:
     """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty when the
     classifiers are missing: then nothing is re-seeded, and the check table says why)."""
-    from leapt.train import load_checkpoint
-    from study.evaluation.classifiers import Classifier, checkpoint_path
-    from study.models.checks import check_world_model
 
     try:
         clf = Classifier.load(checkpoint_path(task, "world", out.parent / "classifiers"))
@@ -109,10 +108,6 @@ def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers
     `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
     import sys
 
-    from leapt.dataset_io import load_dataset
-    from leapt.train import CheckpointError, load_checkpoint
-    from study.evaluation.classifiers import Classifier, checkpoint_path
-    from study.models.checks import check_perspective, check_world_model, format_table, write_checks
 
     root = classifiers if classifiers is not None else out.parent / "classifiers"
     try:

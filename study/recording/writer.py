@@ -1,32 +1,16 @@
-"""The Rerun side of a study session: one `.rrd` per participant, its layout and its blueprint.
+"""The Rerun writer of a study session: one `.rrd` per participant, logged step by step.
 
-This is the only module of the project that imports rerun (SPEC §2). The layout (SPEC §6,
-documented in docs/RECORDING.md) puts every entity under its task, because the tasks have
-different worlds and belief classes and a participant does several tasks in one recording:
+Only the modules of `study/recording/` import rerun (SPEC §2). :class:`SessionRecording` writes
+the entity layout of `study.recording.layout` (SPEC §6, documented in docs/RECORDING.md) and
+sends the default blueprint of `study.recording.blueprint` with the file.
 
-    /<task>/world/geoms/<geom>            Boxes3D / Capsules3D / Cylinders3D / Ellipsoids3D + Transform3D
-    /<task>/world/cameras/<cam>           Transform3D + Pinhole; the frame beneath as  .../image
-    /<task>/cameras/<cam>                 Image (robot, human, world)
-    /<task>/dialog                        TextLog: query, answer, response time
-    /<task>/truth/classes                 TextDocument (static): the belief classes, bar index -> name
-    /<task>/truth/<measure>               BarChart (measure: robot_belief, human_belief)
-    /<task>/methods/<method>/<measure>    BarChart
-    /<task>/methods/<method>/human_view   Image: a mosaic of sampled human views
-    /<task>/metrics/kl/<measure>/<method> Scalars
-    /<task>/robot/query_gain              BarChart: an information-gain robot's expected gain per candidate query
-    /<task>/robot/queries                 TextDocument (static): bar index -> query
-
-Timelines: `step` (sequence, one global counter over the whole session) and `session_time`
-(duration). `log_time` and `log_tick` are off and the recording id derives from study and
-participant, so the same session gives the same entity data.
+`log_time` and `log_tick` are off and the recording id derives from study and participant, so
+the same session gives the same entity data.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
 import sys
 import time
 import uuid
@@ -36,25 +20,23 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from study import names
 from study.errors import UserError
+from study.recording.blueprint import _blueprint
+from study.recording.layout import (
+    APPLICATION_ID,
+    BELIEFS,
+    CAMERA_NAMES,
+    TIMELINE_STEP,
+    TIMELINE_TIME,
+)
+from study.recording.verify import RecordingError
 
-APPLICATION_ID = "leapt_study"
-MEASURES = ("robot_belief", "human_belief")
-CAMERA_NAMES = ("robot", "human", "world")
-TIMELINE_STEP, TIMELINE_TIME = "step", "session_time"
 MAX_VIEWS = 8  # views per mosaic: 8 x 64x64x3 per method and step keeps files small
 TRUTH_COLOUR = (150, 150, 150)
-EYE_POSITION, EYE_TARGET = (2.6, 0.3, 2.1), (0.0, 0.0, 0.75)  # the 3D view: from the side, clear of the walls
 _POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
-LOOPBACK = "127.0.0.1"  # every viewer and server this project starts binds here only
 STREAM_FLUSH_S = 30.0  # how long closing a streamed recording waits for the viewer
-
-
-class RecordingError(UserError):
-    """A recording file is torn, unreadable, or the rerun CLI is missing."""
 
 
 def method_colour(method: str, index: int = 0) -> tuple[int, int, int]:
@@ -184,7 +166,7 @@ class SessionRecording:
                                                       media_type="text/markdown"), static=True)
         for i, m in enumerate(self.methods):
             colour = method_colour(m, i)
-            for measure in MEASURES:
+            for measure in BELIEFS:
                 rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.SeriesLines(names=[m], colors=[colour]), static=True)
         for cam, c in snapshot["cameras"].items():
             w, h = c["resolution"]
@@ -265,12 +247,12 @@ class SessionRecording:
                     f"human answers {dialog.get('answer', step.message)!r}{rt_text}")
             rec.log(f"{p}/dialog", rr.TextLog(text, level="INFO"))
         # The colour goes with every chart: BarChart.from_fields(color=...) alone fails in 0.41.
-        for measure in MEASURES:
+        for measure in BELIEFS:
             values = np.asarray(getattr(truth, measure), np.float64)
             rec.log(f"{p}/truth/{measure}", rr.BarChart(values, color=TRUTH_COLOUR))
         for m, out in methods.items():
             colour = method_colour(m, self.methods.index(m) if m in self.methods else 0)
-            for measure in MEASURES:
+            for measure in BELIEFS:
                 rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64), color=colour))
             views = out.get("human_views") if self.images else None
             if views is not None:
@@ -319,314 +301,3 @@ class SessionRecording:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-# ---- blueprint ----------------------------------------------------------------------------------
-def _task_layout(task: str, methods: Sequence[str], query_gains: bool = False) -> rrb.Container:
-    p = f"/{task}"
-    cams = rrb.Horizontal(
-        rrb.Spatial2DView(origin=f"{p}/cameras/robot", name="robot sees"),
-        rrb.Spatial2DView(origin=f"{p}/cameras/human", name="human sees"),
-        rrb.Spatial2DView(origin=f"{p}/cameras/world", name="world view"),
-        rrb.Spatial3DView(origin=f"{p}/world", name="3D world",
-                          eye_controls=rrb.EyeControls3D(position=EYE_POSITION, look_target=EYE_TARGET)),
-        column_shares=[1, 1, 1, 1.6],
-    )
-    # Rows: robot belief, human belief. Columns: the truth, then each method.
-    charts = [rrb.BarChartView(origin=f"{p}/truth/{measure}", name=f"truth · {measure}") for measure in MEASURES[:1]]
-    charts += [rrb.BarChartView(origin=f"{p}/methods/{m}/{MEASURES[0]}", name=f"{m} · robot") for m in methods]
-    charts += [rrb.BarChartView(origin=f"{p}/truth/{MEASURES[1]}", name="truth · human_belief")]
-    charts += [rrb.BarChartView(origin=f"{p}/methods/{m}/{MEASURES[1]}", name=f"{m} · human") for m in methods]
-    beliefs = rrb.Grid(*charts, grid_columns=1 + len(methods), name="beliefs")
-    views = rrb.Horizontal(
-        *[rrb.Spatial2DView(origin=f"{p}/methods/{m}/human_view", name=f"{m}: sampled human views") for m in methods],
-        name="sampled human views",
-    )
-    bottom = rrb.Horizontal(
-        rrb.TimeSeriesView(origin=f"{p}/metrics/kl/robot_belief", name="KL robot belief"),
-        rrb.TimeSeriesView(origin=f"{p}/metrics/kl/human_belief", name="KL human belief"),
-        rrb.TextLogView(origin=f"{p}/dialog", name="dialogue",
-                        columns=rrb.TextLogColumns(text_log_columns=["loglevel", "body"])),
-        rrb.TextDocumentView(origin=f"{p}/truth/classes", name="classes"),
-        *([rrb.BarChartView(origin=f"{p}/robot/query_gain", name="query gains (nats)"),
-           rrb.TextDocumentView(origin=f"{p}/robot/queries", name="queries")] if query_gains else []),
-        column_shares=[2, 2, 2, 1, 1.5, 1] if query_gains else [2, 2, 2, 1],
-    )
-    return rrb.Vertical(cams, beliefs, views, bottom, row_shares=[1.3, 1.6, 0.9, 1.1], name=task)
-
-
-def default_blueprint(methods: Sequence[str], tasks: Sequence[str]) -> rrb.Blueprint:
-    """The layout a recording opens with: one tab per task; in each, what the robot, the human and
-    the world camera see and the 3D scene; the true beliefs beside each method's; each method's
-    sampled human views; the KL time series and the dialogue."""
-    return _blueprint(methods, tasks)
-
-
-def _blueprint(methods: Sequence[str], tasks: Sequence[str], query_gains: bool = False) -> rrb.Blueprint:
-    if not tasks:
-        raise ValueError("default_blueprint needs at least one task")
-    return rrb.Blueprint(
-        rrb.Tabs(*[_task_layout(t, methods, query_gains) for t in tasks], active_tab=0),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE_STEP),
-        auto_views=False,
-    )
-
-
-# ---- the rerun CLI and reading back --------------------------------------------------------------
-def rerun_executable() -> str:
-    """The `rerun` CLI shipped with rerun-sdk in this environment (falls back to PATH)."""
-    beside = Path(sys.executable).parent / "rerun"
-    found = str(beside) if beside.exists() else shutil.which("rerun")
-    if found is None:
-        raise RecordingError("the rerun CLI is not installed; run `pip install rerun-sdk[catalog]==0.41.*`")
-    return found
-
-
-def _run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "RERUN_ANALYTICS": "0"}  # no telemetry from tests and sessions
-    return subprocess.run([rerun_executable(), *args], capture_output=True, text=True, env=env, check=False)
-
-
-def _last_line(text: str) -> str:
-    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
-    return lines[-1] if lines else "no output"
-
-
-def verify_recording(path: str | Path, *, check_footers: bool = True) -> None:
-    """Run `rerun rrd verify` on `path`; raise :class:`RecordingError` if it fails."""
-    path = Path(path)
-    if not path.exists():
-        raise RecordingError(f"{path}: no such recording")
-    out = _run_cli("rrd", "verify", f"--check-footers={str(check_footers).lower()}", str(path))
-    if out.returncode != 0:
-        raise RecordingError(f"{path}: rerun rrd verify failed: {_last_line(out.stderr + out.stdout)}")
-
-
-def repair_recording(path: str | Path) -> Path:
-    """Rewrite a torn recording (a killed writer leaves no footer) with `rerun rrd optimize`.
-
-    The repaired file replaces `path` atomically only once it verifies; returns `path`.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise RecordingError(f"{path}: no such recording")
-    tmp = path.with_name(path.name + ".repair.rrd")
-    out = _run_cli("rrd", "optimize", str(path), "-o", str(tmp))
-    if out.returncode != 0 or not tmp.exists():
-        tmp.unlink(missing_ok=True)
-        raise RecordingError(f"{path}: rerun rrd optimize could not repair it: {_last_line(out.stderr + out.stdout)}")
-    try:
-        verify_recording(tmp)
-    except RecordingError:
-        tmp.unlink(missing_ok=True)
-        raise
-    os.replace(tmp, path)
-    return path
-
-
-def _recording_chunks(path: str | Path) -> list:
-    from rerun.chunk import RrdReader  # needs rerun-sdk[catalog]
-
-    return RrdReader(str(path)).stream().to_chunks()
-
-
-def read_entities(path: str | Path) -> dict[str, set[int]]:
-    """Entity path -> the `step` values it has data at. Static-only entities map to an empty set."""
-    found: dict[str, set[int]] = {}
-    for chunk in _recording_chunks(path):
-        steps = found.setdefault(chunk.entity_path, set())
-        if not chunk.is_static and TIMELINE_STEP in chunk.timeline_names:
-            steps.update(int(s) for s in chunk.to_record_batch().column(TIMELINE_STEP).to_pylist())
-    return found
-
-
-def read_rows(path: str | Path) -> dict[str, list[tuple]]:
-    """Entity path -> its rows as sorted, comparable tuples (row ids left out, which are random).
-
-    Chunk boundaries depend on when the batcher flushed, so rows are compared, not chunks.
-    """
-    return _rows_of(_recording_chunks(path))
-
-
-def _rows_of(chunks: Sequence) -> dict[str, list[tuple]]:
-    rows: dict[str, list[tuple]] = {}
-    for chunk in chunks:
-        batch = chunk.to_record_batch()
-        columns = [n for n in batch.schema.names if "RowId" not in n]
-        for row in batch.select(columns).to_pylist():
-            rows.setdefault(chunk.entity_path, []).append(tuple(sorted((k, repr(v)) for k, v in row.items() if v is not None)))
-    return {k: sorted(v) for k, v in rows.items()}
-
-
-def read_properties(path: str | Path) -> dict[str, dict[str, Any]]:
-    """The recording properties of an .rrd: property name -> {field: value} (``recording`` holds
-    the recording name)."""
-    props: dict[str, dict[str, Any]] = {}
-    for chunk in _recording_chunks(path):
-        if not chunk.entity_path.startswith("/__properties"):
-            continue
-        name = chunk.entity_path.removeprefix("/__properties").strip("/") or "recording"
-        for row in chunk.to_record_batch().to_pylist():
-            for k, v in row.items():
-                if "RowId" in k or v is None:
-                    continue
-                value = v[0] if isinstance(v, list) and len(v) == 1 else v
-                props.setdefault(name, {})[k.removeprefix(f"{name}.")] = value
-    return props
-
-
-# ---- the real viewer, headless ------------------------------------------------------------------
-def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, port: int = 9877,
-                 settle_s: float = 3.0) -> dict[str, list[str]]:
-    """Open `path` in a headless native viewer and return, for every view of every task tab,
-    view name -> the warnings/errors it reported (an empty list: it drew without complaint).
-
-    A viewer only evaluates the views it shows, so each task's tab is shown in turn (as a
-    blueprint file of that tab alone) at the task's last step. With `screenshot_dir`, saves
-    ``<task>.png`` of each. Needs a Vulkan adapter (Debian: `mesa-vulkan-drivers`); raises
-    RuntimeError when the viewer cannot start.
-    """
-    import tempfile
-
-    from rerun.experimental import ViewerClient  # experimental in 0.41
-
-    os.environ.setdefault("WGPU_BACKEND", "vulkan")
-    path = Path(path).resolve()
-    entities = read_entities(path)
-    props = read_properties(path).get("session", {})
-    methods, tasks = list(props.get("methods", [])), list(props.get("tasks", []))
-    reports: dict[str, list[str]] = {}
-    client = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True,
-                                executable_path=rerun_executable())
-    try:
-        store = client.open(str(path)).store_ids[0]
-        location = next(r.location for r in client.get_state().recordings if r.store_id == store)
-        with tempfile.TemporaryDirectory() as tmp:
-            for task in tasks:
-                steps = set().union(*(s for e, s in entities.items() if e.startswith(f"/{task}/")))
-                if not steps:
-                    continue
-                rbl = Path(tmp) / f"{task}.rbl"
-                _blueprint(methods, [task]).save(APPLICATION_ID, rbl)
-                client.open(str(rbl), navigate=False)  # becomes the app's active blueprint
-                client.set_location(location)
-                client.set_time(TIMELINE_STEP, sequence=max(steps), play_state="paused", recording=store)
-                time.sleep(settle_s)  # let the viewer paint a few frames so views report
-                if screenshot_dir is not None:
-                    Path(screenshot_dir).mkdir(parents=True, exist_ok=True)
-                    (Path(screenshot_dir) / f"{task}.png").write_bytes(client.take_screenshot())
-                for view in client.get_state().views:
-                    if view.origin.startswith(f"/{task}/"):
-                        reports[f"{view.name} ({view.origin})"] = [str(r) for r in view.reports]
-    finally:
-        client.quit()
-    return reports
-
-
-# ---- live viewing ---------------------------------------------------------------------------------
-def grpc_url(value: str) -> str:
-    """A viewer address as the SDK wants it: a port (``9876``), ``host:port`` or a full
-    ``rerun+http://host:port/proxy`` URL; :class:`RecordingError` naming the fix otherwise."""
-    from urllib.parse import urlsplit
-
-    text = str(value).strip()
-    if text.isdigit():
-        text = f"rerun+http://{LOOPBACK}:{text}/proxy"
-    elif "://" not in text:
-        text = f"rerun+http://{text}/proxy"
-    parts = urlsplit(text)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or not parts.hostname or port is None or parts.path != "/proxy":
-        raise RecordingError(f"--connect {value!r} is not a viewer address; give a port or a URL like "
-                             f"rerun+http://{LOOPBACK}:9876/proxy")
-    return text
-
-
-def viewer_listening(url: str, timeout_s: float = 1.0) -> bool:
-    """Whether something accepts connections at the host and port of `url`."""
-    import socket
-    from urllib.parse import urlsplit
-
-    parts = urlsplit(url)
-    try:
-        with socket.create_connection((parts.hostname, parts.port), timeout=timeout_s):
-            return True
-    except OSError:
-        return False
-
-
-def free_port() -> int:
-    """A TCP port on the loopback interface that nothing listens on right now."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind((LOOPBACK, 0))
-        return int(s.getsockname()[1])
-
-
-def viewer_command(port: int, *, headless: bool = False, save: str | Path | None = None) -> list[str]:
-    """The rerun command of a viewer (or, with `save`, a window-less server that writes what it
-    receives to that file) listening on 127.0.0.1:`port`."""
-    cmd = [rerun_executable(), "--bind", LOOPBACK, "--port", str(port)]
-    if save is not None:
-        return [*cmd, "--save", str(save)]
-    cmd += ["--expect-data-soon", "--hide-welcome-screen"]
-    return [*cmd, "--headless"] if headless else cmd
-
-
-def spawn_viewer(port: int | None = None, *, headless: bool = False, save: str | Path | None = None,
-                 wait_s: float = 30.0) -> tuple[str, subprocess.Popen]:
-    """Start a Rerun viewer on 127.0.0.1 (its own process group, outliving this one) and wait
-    until it accepts connections; returns (its gRPC URL, the process)."""
-    port = port or free_port()
-    url = f"rerun+http://{LOOPBACK}:{port}/proxy"
-    env = {**os.environ, "RERUN_ANALYTICS": "0"}
-    proc = subprocess.Popen(viewer_command(port, headless=headless, save=save), env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            err = _last_line(proc.stderr.read().decode(errors="replace")) if proc.stderr else ""
-            raise RecordingError(f"the Rerun viewer did not start (exit code {proc.returncode}: {err}); without a display "
-                                 "run without --viewer and open the recordings later with `leapt-study view DIR`")
-        if viewer_listening(url, 0.2):
-            return url, proc
-        time.sleep(0.1)
-    proc.terminate()
-    raise RecordingError(f"the Rerun viewer did not listen on {LOOPBACK}:{port} within {wait_s:.0f} s; "
-                         "open the recordings later with `leapt-study view DIR`")
-
-
-def write_blueprint(path: str | Path, methods: Sequence[str], tasks: Sequence[str]) -> Path:
-    """Save the default blueprint of a study as an `.rbl` file the viewer opens with the recordings."""
-    path = Path(path)
-    _blueprint(list(methods), list(tasks)).save(APPLICATION_ID, path)
-    return path
-
-
-def read_stores(path: str | Path) -> dict[str, dict[str, list[tuple]]]:
-    """Recording id -> entity path -> rows (as :func:`read_rows`), for a file holding several
-    recordings (e.g. what a viewer or server received from a whole session)."""
-    reader = _reader(path)
-    return {store.recording_id: _rows_of(reader.stream(store=store).to_chunks()) for store in reader.recordings()}
-
-
-def blueprint_count(path: str | Path) -> int:
-    """How many blueprint stores an `.rrd`/`.rbl` file holds."""
-    return len(_reader(path).blueprints())
-
-
-def _reader(path: str | Path):
-    """An `RrdReader`; a file without footer (what a `--save` server writes) is read whole, quietly."""
-    import warnings
-
-    from rerun.chunk import RrdReader
-
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="RRD file has no footer")
-        return RrdReader(str(path))

@@ -6,24 +6,17 @@ prompt and the participant answers; the task steps with that answer. One row per
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from participants.base import Participant
+from study import results
 from study.tasks.robot import RobotPolicy
 
-ROW_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "response_time",
-              "honest_answer", "robot_action")
-
-
-#: the results columns of one exchange (empty where the robot asked nothing): what was asked,
-#: the answer given, the one a Bayes-rational participant in that seat would give, and the
-#: response time in seconds, so that the report can relate a KL to a wrong or coarse answer
-DIALOGUE_FIELDS = ("query", "answer", "honest_answer", "response_time")
+ROW_FIELDS = results.DIALOGUE_LOG_FIELDS  # a keyboard session's log (`leapt-study record`)
+DIALOGUE_FIELDS = results.DIALOGUE_FIELDS  # the results columns of one exchange
 
 
 def session_episode_seed(seed: int, episode: int) -> int:
@@ -91,16 +84,7 @@ def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participan
 
 def write_rows(path: str | os.PathLike[str], rows: Iterable[dict]) -> None:
     """Append rows to a CSV (header written when the file is new); flushed and fsynced."""
-    path = Path(path)
-    new = not path.exists() or path.stat().st_size == 0
-    with open(path, "a", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=ROW_FIELDS, lineterminator="\n")
-        if new:
-            w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r[k] is None else r[k]) for k in ROW_FIELDS})
-        f.flush()
-        os.fsync(f.fileno())
+    results.append_rows(path, rows, ROW_FIELDS)
 
 
 def run_episodes(task: Any, policy: RobotPolicy, participant: Participant, seeds: list[int],

@@ -29,12 +29,14 @@ Where b and v come from (the policy's `belief` option):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from study import names
+from study.tasks import make_policy
 from study.tasks.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
 
 #: The population means the scripted participants are drawn around
@@ -234,8 +236,6 @@ def session_policy(task: Any, options: dict[str, Any], lives: dict[str, Any] | N
                    world_clf: Any = None, ego_clf: Any = None) -> RobotPolicy:
     """The robot policy of a session from its protocol options (`policy`, `belief`, `query_cost`,
     `order`); a method belief reads that method's LiveBelief in `lives` with both classifiers."""
-    from study.tasks.robot import make_policy
-
     opts = dict(options)
     policy = opts.pop("policy", "scripted")
     if policy == "scripted":
@@ -279,14 +279,7 @@ def episode_measures(task: Any, exchanges: list[tuple[str | None, str | None, st
 
 
 # ---- a session's query design ----------------------------------------------------------------
-DESIGN_FIELDS = ("condition", "human_pose")  # extra results columns of a protocol with a query design
 ROBOT_ROW_METHOD = names.ROBOT_ROWS  # the `method` of rows that measure the robot's behaviour, not a belief
-
-
-def result_fields(protocol: Any, base: tuple[str, ...]) -> tuple[str, ...]:
-    """The results columns of `protocol`: `base`, plus condition and human_pose with a query design
-    (existing protocols keep their columns, byte for byte)."""
-    return base + DESIGN_FIELDS if protocol.query_design else base
 
 
 class TaskDesign:
@@ -294,11 +287,12 @@ class TaskDesign:
     the task's LiveBeliefs), each episode's reset options, the extra columns and the episode rows."""
 
     def __init__(self, protocol: Any, task: Any, lives: dict[str, Any], world_clf: Any,
-                 checkpoints: str | None = None) -> None:
+                 ego_classifier: Callable[[], Any] | None = None) -> None:
+        """`ego_classifier` gives the task's ego classifier, asked for only when a condition's
+        policy reads a method's visual perspective-taking (study.session.models caches it)."""
         self.protocol, self.task, self.lives, self.world_clf = protocol, task, lives, world_clf
-        self.checkpoints = checkpoints
+        self.ego_classifier = ego_classifier
         self._policies: dict[str, RobotPolicy] = {}
-        self._ego: Any = None
         self._current: RobotPolicy | None = None
         self.exchanges: list[tuple[str | None, str | None, str]] = []
 
@@ -309,13 +303,9 @@ class TaskDesign:
             options = dict(cond.options.get(self.task.name, {}))
             ego = None
             if needs_ego(options):
-                if self._ego is None:
-                    from pathlib import Path
-
-                    from study.models.store import load_classifier
-
-                    self._ego = load_classifier(self.task.name, "ego", Path(self.checkpoints or "models/pilot"))
-                ego = self._ego
+                if self.ego_classifier is None:
+                    raise ValueError(f"condition {cond.id!r} reads a method's belief and needs the ego classifier")
+                ego = self.ego_classifier()
             self._policies[cond.id] = session_policy(self.task, options, self.lives, self.world_clf, ego)
         self.exchanges = []
         self._current = self._policies[cond.id]

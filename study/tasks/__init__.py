@@ -8,9 +8,12 @@ nothing outside its own module.
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
+from leapt.config import ModelConfig
 from leapt.presets import PRESETS, TrainPreset
 from study.tasks.base import CAMERAS, Step, Task, Truth
+from study.tasks.robot import RobotPolicy
 
 #: The registry: task name -> "module:class", imported on first use (one line per task).
 REGISTRY: dict[str, str] = {
@@ -44,6 +47,18 @@ def make_task(name: str, size: int = 64, seg_size: int = 128) -> Task:
     return task_class(name)(size=size, seg_size=seg_size)
 
 
+def make_policy(task: Any, **params: Any) -> RobotPolicy:
+    """The scripted session policy for ``task`` (a Task or its name), with policy parameters
+    (``policy = "scripted"`` may be given; information-gain policies: study.session.query_policy). Each
+    task states its own (`Task.session_policy`)."""
+    cls = task_class(task) if isinstance(task, str) else type(task)
+    params = dict(params)
+    policy = params.pop("policy", "scripted")
+    if policy != "scripted":
+        raise ValueError(f"policy {policy!r} reads a belief; build it with study.session.query_policy.session_policy")
+    return cls.session_policy(**params)
+
+
 def train_preset(task: str, name: str) -> TrainPreset:
     """The training preset ``name`` (pilot|paper) of ``task``."""
     if name not in PRESETS:
@@ -51,10 +66,8 @@ def train_preset(task: str, name: str) -> TrainPreset:
     return task_class(task).presets[name]
 
 
-def model_config(task: str):
-    """The model settings of ``task``'s world models (`leapt.models.base.ModelConfig`)."""
-    from leapt.models.base import ModelConfig
-
+def model_config(task: str) -> ModelConfig:
+    """The model settings of ``task``'s world models."""
     return ModelConfig(**task_class(task).model_settings)
 
 
@@ -63,5 +76,5 @@ def train_seed(task: str, method: str) -> int:
     return task_class(task).train_seeds.get(method, 0)
 
 
-__all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_task", "model_config",
+__all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_policy", "make_task", "model_config",
            "study_task_names", "task_class", "task_names", "train_preset", "train_seed"]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
@@ -24,60 +23,11 @@ from participants.base import QueryPrompt
 from study.tasks import scene
 from study.tasks.render import BatchRenderer
 from study.tasks.robot import RobotPolicy
+from study.tasks.types import CollectionPlan, Step, TestPlan, Truth
 from study.tasks.vocab import Vocab
 
 CAMERAS = ("robot", "human", "world")
 SEG_MIN_PIXELS = 4  # at 128x128: a few pixels of the object make it "seen"
-
-
-@dataclass
-class Truth:
-    """Ground truth at one step: state, visibility and the exact Bayes-rational beliefs."""
-
-    state: dict
-    visible: dict[str, bool]  # can the robot / the human see the hidden thing now
-    classes: list[str]  # label classes the beliefs are over
-    label: int  # index of the true class
-    robot_belief: np.ndarray
-    human_belief: np.ndarray
-    fine: dict = field(default_factory=dict)  # finer-grained beliefs where the task has them
-
-
-@dataclass
-class CollectionPlan:
-    """One training episode: its kind, reset options and ``act(step) -> (action, query, answer)``
-    (answer None: the honest answer)."""
-
-    kind: str
-    options: dict
-    act: Callable[[Step], tuple[str, str, str | None]]
-
-
-@dataclass
-class TestPlan:
-    """One evaluation episode under the paper's test condition (study.evaluation.run): its reset
-    options, the hidden state they set and how the robot acts (`Task.test_actor`)."""
-
-    condition: str
-    reset_seed: int
-    options: dict
-    hypothesis_key: str  # the reset option that sets the hidden state
-    hypotheses: list
-    swap_at: int | None = None  # False-Belief: the step at which the robot swaps the boxes
-
-
-@dataclass
-class Step:
-    """Everything the world gives at one step."""
-
-    t: int
-    images: dict[str, np.ndarray]
-    poses: dict[str, np.ndarray]
-    message: str  # answer the robot received at this step
-    query: str  # the robot's own query at this step
-    robot_action: str
-    truth: Truth
-    done: bool = False
 
 
 class Task(ABC):
@@ -339,7 +289,7 @@ class Task(ABC):
     @abstractmethod
     def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
         """Evaluation episode ``episode`` under the paper's test condition, balanced over the
-        hidden states by ``episode`` (`study.evaluation.run.episode_plan` draws ``reset_seed``)."""
+        hidden states by ``episode`` (`study.evaluation.plans.episode_plan` draws ``reset_seed``)."""
 
     @abstractmethod
     def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:

@@ -14,6 +14,7 @@ import numpy as np
 from leapt.presets import TrainPreset
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
+from study.tasks.fetch_tool_policy import FetchToolPolicy
 from study.tasks.vocab import Vocab
 
 #: the evaluation's robot: silent, then colour, then type, then it fetches what the answers pinned
@@ -271,8 +272,6 @@ class FetchTool(Task):
         from the human's seat; half the episodes run the session policy (both question orders,
         sometimes after a silent first step as in the evaluation, 10 % random actions), half are
         random actions with queries at 75 % of steps."""
-        from study.tasks.fetch_tool_policy import FetchToolPolicy
-
         options = {"instruction": index % len(TOOLS), "swap_roles": bool(rng.random() < 0.2),
                    "jitter": float(rng.choice([0.0, 0.05]))}
         if rng.random() < 0.5:
@@ -316,8 +315,6 @@ class FetchTool(Task):
     @classmethod
     def session_policy(cls, order=("colour", "type"), **params):
         """Ask colour or type (in ``order``) until the answers pin one tool, then fetch it."""
-        from study.tasks.fetch_tool_policy import FetchToolPolicy
-
         if params:
             raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")
         tools = [a.split(":", 1)[1] for a in cls.robot_actions if a.startswith("fetch:")]

@@ -11,7 +11,7 @@ An answer describes the world *before* the action taken in the step the query wa
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Protocol
 
 NOTHING, CANNOT_SEE, NONE = "nothing", "cannot_see", "none"
 
@@ -29,17 +29,3 @@ class RobotPolicy:
     def act(self, step: HasMessage) -> tuple[str, str]:  # pragma: no cover - interface
         """The robot's action and query for the next step, given the step it just received."""
         raise NotImplementedError
-
-
-def make_policy(task: Any, **params: Any) -> RobotPolicy:
-    """The scripted session policy for ``task`` (a Task or its name), with policy parameters
-    (``policy = "scripted"`` may be given; information-gain policies: study.session.query_policy). Each
-    task states its own (`Task.session_policy`)."""
-    from study.tasks import task_class
-
-    cls = task_class(task) if isinstance(task, str) else type(task)
-    params = dict(params)
-    policy = params.pop("policy", "scripted")
-    if policy != "scripted":
-        raise ValueError(f"policy {policy!r} reads a belief; build it with study.session.query_policy.session_policy")
-    return cls.session_policy(**params)

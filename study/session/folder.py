@@ -1,0 +1,164 @@
+"""A session's output folder: which folder a session may write into, what --fresh removes, the
+manifest (session.json), the models check before any participant, and the assembled results.
+
+Nothing here trains: a missing or stale model is a one-sentence UserError naming the command
+that trains it.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from leapt.nets import native_bf16
+from leapt.train import code_version
+from study import outputs, results
+from study.errors import Stopped, UserError
+from study.session.models import check_models
+from study.session.protocol import Protocol, id_problem, study_tasks
+from study.session.query_policy import manifest_entries
+
+SESSION_FILES = ("results.csv", "timing.json", "report.md", "report.html")
+
+
+def _read_manifest(path: Path) -> dict:
+    """An existing session.json, or a UserError saying why it cannot be used."""
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise UserError(f"{path}: cannot be read as a session manifest ({type(err).__name__}); nothing "
+                        "was changed; move the folder aside or choose another --out") from None
+    if not isinstance(old, dict):
+        raise UserError(f"{path}: is not a session manifest (not a JSON object); nothing was changed; "
+                        "move the folder aside or choose another --out")
+    return old
+
+
+def check_out_folder(protocol: Protocol, out: Path, fresh: bool) -> dict | None:
+    """Refuse an output folder this session must not write into; returns the earlier session's
+    manifest there (None for a new or empty folder). Changes nothing.
+
+    A folder with files but no session.json is not a session folder, with or without --fresh;
+    one holding another study is refused; one holding another protocol of this study needs --fresh.
+    """
+    outputs.check_output_dir(out, "--out")
+    manifest_path = out / "session.json"
+    if not manifest_path.is_file():
+        others = sorted(p.name for p in out.iterdir() if p.name != "session.json.tmp") if out.is_dir() else []
+        if others:
+            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise UserError(f"{out}: holds files ({shown}) but no session.json, so it is no session folder of "
+                            f"study {protocol.study!r}; nothing was changed; choose an empty or new --out")
+        return None
+    old = _read_manifest(manifest_path)
+    if old.get("study") != protocol.study:
+        raise UserError(f"{manifest_path}: holds a session of study {old.get('study')!r}, not {protocol.study!r}; "
+                        "nothing was changed; choose another --out")
+    if not fresh and old.get("protocol_sha256") != protocol.sha256:
+        raise UserError(f"{out}: holds a session of another protocol (or an edited one); "
+                        "pass --fresh to start over or --out for a new folder")
+    return old
+
+
+def clear_previous_session(out: Path, old: dict) -> None:
+    """--fresh: remove exactly the files the earlier session (manifest `old`) wrote in `out`:
+    its participants' parts and recordings, results, timing and report. Anything else stays."""
+    people = old.get("participants") if isinstance(old.get("participants"), list) else []
+    ids = [p.get("id") for p in people if isinstance(p, dict)]
+    ids = [i for i in ids if isinstance(i, str) and id_problem(i) is None]
+    tasks = [t for t in old.get("tasks", []) if t in study_tasks()] if isinstance(old.get("tasks"), list) else []
+    names = [*(f"parts/{i}{ext}" for i in ids for ext in (".csv", ".csv.tmp", ".done", ".done.tmp")),
+             *(f"{i}.rrd" for i in ids), *SESSION_FILES, *(f"{n}.tmp" for n in SESSION_FILES),
+             *(f"figures/{t}_{kind}.png" for t in tasks for kind in ("box", "kl_steps"))]
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+    for sub in ("parts", "figures"):
+        if (out / sub).is_dir() and not any((out / sub).iterdir()):
+            (out / sub).rmdir()
+
+
+def remove_unfinished(protocol: Protocol, out: Path) -> None:
+    """After a stop: the temporary files an interrupted atomic write may leave, and the recordings
+    of participants that did not finish (a stopped worker cannot remove its own; a rerun
+    rebuilds them)."""
+    names = [*(f"parts/{s.id}{ext}.tmp" for s in protocol.participants for ext in (".csv", ".done")),
+             *(f"{n}.tmp" for n in ("session.json", *SESSION_FILES)),
+             *(f"{s.id}.rrd" for s in protocol.participants if not (out / "parts" / f"{s.id}.done").exists())]
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+
+
+@contextmanager
+def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
+    """Ctrl-C (SIGINT) and SIGTERM stop the session cleanly: workers are stopped, temporary
+    files removed, finished participants kept, and one sentence says how to resume."""
+    def on_term(signum: int, frame: object) -> None:
+        raise Stopped("stopped", signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        signum = getattr(err, "signum", signal.SIGINT)
+        remove_unfinished(protocol, out)
+        done = sum((out / "parts" / f"{s.id}.done").exists() for s in protocol.participants)
+        raise Stopped(f"stopped by {signal.Signals(signum).name}: {done} of {len(protocol.participants)} "
+                      f"participant(s) finished and kept in {out}; run the same command again to resume",
+                      signum) from None
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
+    return {
+        "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,
+        "protocol": protocol.raw, "code_version": code_version(), "tasks": list(protocol.tasks),
+        "methods": list(protocol.methods), "episodes_per_task": protocol.episodes_per_task,
+        "particles": protocol.particles, "seed": protocol.seed, "counterbalance": protocol.counterbalance, "dv": results.DV,
+        "measures": list(results.MEASURE_NAMES), "model_preset": protocol.preset, "checkpoints": checksums,
+        "participants": [{"id": s.id, "kind": "replay" if s.kind == "keylog" else s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
+                          "recording": None if protocol.record == "none" else f"{s.id}.rrd"}
+                         for i, s in enumerate(protocol.participants)],
+        "record": protocol.record,
+        "autocast": "bf16" if native_bf16() else "fp32",  # the live beliefs' arithmetic (leapt.nets.native_bf16)
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
+    }
+
+
+def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> bool:
+    """Check the models (before touching the output folder), then the folder, and write the
+    session manifest. Nothing is trained here. Returns whether the live beliefs autocast to bf16:
+    as this CPU allows for a new session, as session.json says for a resumed one (so that it
+    reproduces the rows it already wrote)."""
+    checksums = check_models(protocol, checkpoints)
+    manifest_path = out / "session.json"
+    old = check_out_folder(protocol, out, fresh)
+    if fresh and old is not None:
+        clear_previous_session(out, old)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "session.json.tmp").unlink(missing_ok=True)
+    if old is None or fresh:
+        manifest = _manifest(protocol, out, checksums)
+        outputs.atomic_write(manifest_path, json.dumps(manifest, indent=2) + "\n")
+        return manifest["autocast"] == "bf16"
+    return old.get("autocast", "bf16") == "bf16"  # sessions before the field always autocast
+
+
+def assemble_results(protocol: Protocol, out: Path) -> Path:
+    """Concatenate the participants' rows, in protocol order, into `results.csv`."""
+    header, body = None, []
+    for spec in protocol.participants:
+        text = (out / "parts" / f"{spec.id}.csv").read_text(encoding="utf-8")
+        first, _, rest = text.partition("\n")
+        header = header or first
+        body.append(rest)
+    outputs.atomic_write(out / "results.csv", header + "\n" + "".join(body))
+    return out / "results.csv"

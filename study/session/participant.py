@@ -1,0 +1,255 @@
+"""One participant of a study session, level by level: participant -> task -> episode -> step.
+
+Each level is a small function. A step updates every method's live belief, scores it and logs it
+to the recording, and gives its result rows; an episode gives its rows to the participant's
+table (`parts/<id>.csv`, written atomically per finished episode); a task builds the live beliefs
+and the query design; the participant opens the recording and closes and verifies it.
+
+Crash safety: `parts/<id>.done` marks a participant whose recording closed and verified. A rerun
+re-runs an interrupted participant from its start (the recording is rebuilt); rows already
+written are kept and must be reproduced exactly, else it stops.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from contextlib import closing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from leapt.live import LiveBelief
+from leapt.nets import native_bf16
+from leapt.train import code_version
+from participants.keylog import KeyLogError
+from participants.replay import ReplayParticipant
+from study import outputs, results
+from study.errors import UserError
+from study.evaluation import metrics
+from study.recording.layout import BELIEFS
+from study.recording.verify import verify_recording
+from study.recording.writer import SessionRecording, dialog_entry
+from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns
+from study.session.models import classifier, task_models
+from study.session.people import make_participant
+from study.session.protocol import Protocol, load_protocol
+from study.session.query_policy import TaskDesign
+from study.tasks import make_task
+from study.tasks.snapshot import scene_snapshot
+
+STEP_SECONDS = 1.0  # simulated time the robot takes per step, on top of the participant's answer
+_fmt = results.format_value
+
+
+@dataclass
+class Job:
+    """What a worker process needs to run one participant (picklable)."""
+
+    protocol_path: str
+    out: str
+    index: int
+    checkpoints: str = "models/pilot"  # the models folder (shipped format or a raw checkpoints/ folder)
+    seed: int | None = None  # overrides the protocol's study.seed (model sampling seeds)
+    stream: str | None = None  # gRPC URL of a Rerun viewer to stream to, besides the .rrd file
+    bf16: bool | None = None  # bf16 autocast in the live beliefs; None: where this CPU has it natively
+
+
+@dataclass
+class Run:
+    """One participant's run: what every level below reads, and the clocks it keeps."""
+
+    job: Job
+    protocol: Protocol
+    table: results.TidyTable  # parts/<id>.csv
+    rec: SessionRecording | None
+    session_time: float = 0.0  # simulated seconds (answers plus STEP_SECONDS per query)
+    rerun_s: float = 0.0  # wall seconds spent logging to Rerun
+    written: list[tuple] = field(default_factory=list)
+
+    @property
+    def spec(self) -> Any:
+        return self.protocol.participants[self.job.index]
+
+    def base(self, task: str) -> dict[str, Any]:
+        return {"study": self.protocol.study, "participant": self.spec.id, "task": task}
+
+
+def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict | None = None) -> tuple[dict, dict]:
+    """Update every method's belief with one step and score it.
+
+    Returns, per method, what the recording shows (belief histograms and sampled human views) and
+    the measures of `results.SESSION_MEASURES`, each scored against the `Truth` attribute it
+    names (the Bayes posterior of what the participant has communicated).
+    """
+    k = len(truth.classes)
+    beliefs, values = {}, {}
+    for m, lb in lives.items():
+        lb.observe(arrays, human=human)
+        labels = {"robot_belief": clf.predict(np.asarray(lb.sample_world()["world_image"])),
+                  "human_belief": clf.predict(np.asarray(lb.predict_human_belief()["world_image"]))}
+        human_views = np.asarray(lb.predict_human_view(arrays["human_pose"], n=views)["robot_image"])
+        hist = {b: metrics.histogram(lab, k) for b, lab in labels.items()}
+        values[m] = {}
+        for measure in results.SESSION_MEASURES:
+            target = getattr(truth, measure.target)
+            values[m][measure.name] = (metrics.kl(hist[measure.belief], target) if measure.kind == "kl"
+                                       else metrics.consistent_share(labels[measure.belief], target))
+        beliefs[m] = {**hist, "human_views": human_views}
+    return beliefs, values
+
+
+# ---- the levels ----------------------------------------------------------------------------------
+def run_step(run: Run, task: Any, lives: dict, clf: Any, design: TaskDesign, plan: Any,
+             d: DialogueStep) -> tuple[list[dict], dict]:
+    """One step: score every method, log the step to the recording; its rows and the values."""
+    step, protocol = d.step, run.protocol
+    decision = design.track(d)
+    if d.query is not None:
+        run.session_time += STEP_SECONDS + (d.response_time or 0.0)
+    dialog = (dialog_entry(task.vocab.query_text[d.query], task.vocab.answer_label[step.message], d.response_time)
+              if d.query not in (None, "none") else None)
+    beliefs, values = measure_step(lives, task.step_arrays(step), step.truth, clf, views=min(8, protocol.particles),
+                                   human=task.human_stream_inputs(step))
+    talk = exchange_columns(d, _fmt)
+    rows = [{**run.base(task.name), "method": m, "episode": plan.episode, "step": step.t, "measure": measure,
+             "value": _fmt(values[m][measure]), **talk, **design.columns(plan)}
+            for m in lives for measure in results.MEASURE_NAMES]
+    if run.rec is not None:
+        t0 = time.perf_counter()
+        kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in BELIEFS}
+        run.rec.log_step(task.name, plan.episode, step, scene_snapshot(task), beliefs, kls, dialog,
+                         session_time=run.session_time, decision=decision)
+        run.rerun_s += time.perf_counter() - t0
+    return rows, values
+
+
+def run_episode(run: Run, task: Any, participant: Any, lives: dict, clf: Any, design: TaskDesign, plan: Any) -> None:
+    """One episode: reset the methods' sampling seeds, run its steps, add its rows to the table
+    (or check that they reproduce the rows an interrupted run wrote)."""
+    study_seed = run.protocol.seed if run.job.seed is None else run.job.seed
+    policy = design.policy(plan)
+    for i, lb in enumerate(lives.values()):
+        lb.reset(seed=int(np.random.SeedSequence([study_seed, run.spec.seed, plan.episode, i]).generate_state(1)[0]))
+    rows: list[dict] = []
+    step, values = None, {}
+    for d in dialogue_steps(task, policy, participant, plan.prompt_episode, plan.seed, options=design.reset_options(plan)):
+        step_rows, values = run_step(run, task, lives, clf, design, plan, d)
+        rows += step_rows
+        step = d.step
+    rows += design.episode_rows(plan, run.base(task.name), step, values, _fmt)
+    key = (task.name, plan.episode)
+    try:
+        if run.table.add(key, rows):
+            run.written.append(key)
+    except ValueError:
+        raise UserError(f"{run.table.path}: {run.spec.id} {task.name} episode {plan.episode} no longer reproduces "
+                        "the rows written before the interruption (code or models changed); "
+                        "start the study afresh with --fresh") from None
+
+
+def run_task(run: Run, task_name: str) -> None:
+    """One task: its models (read once per process), the live beliefs and the query design, then
+    its episodes."""
+    protocol, job = run.protocol, run.job
+    # closed however the run ends: an EGL context left to the interpreter's exit raises there
+    with closing(make_task(task_name)) as task:
+        models = task_models(task, tuple(protocol.methods), job.checkpoints)
+        clf = classifier(task_name, "world", job.checkpoints)
+        participant = make_participant(protocol, run.spec, task_name)
+        # bf16 autocast where the CPU has it natively (1.5x faster live steps with AMX, slower
+        # emulated); deterministic on one thread either way, and named in session.json
+        bf16 = native_bf16() if job.bf16 is None else job.bf16
+        lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=bf16,
+                               resample_streams=task.static_hidden_state)
+                 for m in protocol.methods}
+        # the query design (study.session.query_policy): policy conditions x episodes, the human's
+        # pose; without one: the task's scripted policy over the protocol's episodes, as always
+        design = TaskDesign(protocol, task, lives, clf, lambda: classifier(task_name, "ego", job.checkpoints))
+        for plan in protocol.episode_plan(job.index, task_name):
+            run_episode(run, task, participant, lives, clf, design, plan)
+        if isinstance(participant, ReplayParticipant):
+            participant.assert_consumed(protocol.episodes_per_task)
+
+
+def _open_recording(protocol: Protocol, job: Job, out: Path, order: list[str]) -> SessionRecording | None:
+    spec = protocol.participants[job.index]
+    if protocol.record == "none":
+        return None
+    props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
+             "code_version": code_version(), "kind": spec.kind,
+             "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
+    rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream,
+                           query_gains=protocol.query_design, images=protocol.record == "full")
+    _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by run_guarded if this run fails
+    return rec
+
+
+def run_participant(job: Job, progress: bool = False, protocol: Protocol | None = None) -> dict:
+    """Run one participant end to end; returns a summary (rows written, seconds, rerun cost).
+
+    `protocol`, when given, is used instead of loading `job.protocol_path` (a Ray worker gets the
+    validated protocol from the driver and has no copy of its file)."""
+    torch.set_num_threads(1)
+    protocol = protocol if protocol is not None else load_protocol(job.protocol_path)
+    spec = protocol.participants[job.index]
+    out = Path(job.out)
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    part_path, done_path = parts / f"{spec.id}.csv", parts / f"{spec.id}.done"
+    if done_path.exists():
+        return {"participant": spec.id, "skipped": True}
+    if not all(outputs.is_within(p, out) for p in (part_path, done_path, out / f"{spec.id}.rrd")):
+        raise UserError(f"{job.protocol_path}: participant id {spec.id!r} would write outside {out}; fix the id")
+    fields = results.session_fields(protocol.query_design)
+    order = protocol.task_order(job.index)
+    t_start = time.perf_counter()
+    run = Run(job, protocol, results.TidyTable(part_path, fields, key=("task", "episode")),
+              _open_recording(protocol, job, out, order))
+    for task_name in order:
+        run_task(run, task_name)
+    if run.rec is not None:
+        t0 = time.perf_counter()
+        run.rec.close()
+        run.rerun_s += time.perf_counter() - t0
+        verify_recording(out / f"{spec.id}.rrd")
+    outputs.atomic_write(done_path, json.dumps({"participant": spec.id, "episodes": len(run.table.groups)}) + "\n")
+    _OPEN.pop(out / f"{spec.id}.rrd", None)
+    return {"participant": spec.id, "skipped": False, "written": len(run.written),
+            "seconds": time.perf_counter() - t_start, "rerun_seconds": run.rerun_s}
+
+
+_OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
+
+
+def run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
+    """`run_participant`, and on any failure or stop: close and remove its unfinished recording
+    (a rerun rebuilds it; no partial .rrd is left as if complete), turn a full disk and a key log
+    that diverges into one-sentence UserErrors (picklable, for worker processes)."""
+    try:
+        return run_participant(job, protocol=protocol)
+    except BaseException as err:
+        for path, rec in list(_OPEN.items()):
+            try:
+                rec.close()  # type: ignore[attr-defined]
+            except Exception:  # noqa: BLE001 - the file is removed anyway
+                pass
+            Path(path).unlink(missing_ok=True)
+            _OPEN.pop(path, None)
+        if isinstance(err, KeyLogError):
+            raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
+        if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:
+            spec = (protocol or load_protocol(job.protocol_path)).participants[job.index]
+            where = err.filename or Path(job.out) / f"{spec.id}.rrd"
+            raise outputs.write_error(where, err) from None
+        raise
+
+
+def worker_init() -> None:
+    """Workers ignore Ctrl-C: the main process stops them (Pool.terminate) and cleans up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
