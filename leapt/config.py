@@ -5,6 +5,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+#: The four methods, named once: the library builds them (`leapt.models.build_model`), the study
+#: shows them (`study.names`).
+METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+PERSPECTIVE = "perspective"  #: the name of the d_chi model beside them
+
 
 @dataclass
 class ModelConfig:

@@ -101,12 +101,13 @@ def code_version() -> str:
 
 
 def content_checksum(state_dict: dict[str, torch.Tensor]) -> str:
-    """sha256 over parameter names, dtypes, shapes and bytes, in name order."""
+    """sha256 over parameter names, dtypes, shapes and bytes, in name order (0-d tensors included):
+    the one checksum of weights, for training checkpoints, shipped models and classifiers."""
     h = hashlib.sha256()
     for k in sorted(state_dict):
         t = state_dict[k].detach().cpu().contiguous()
         h.update(f"{k}|{t.dtype}|{tuple(t.shape)}".encode())
-        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
     return h.hexdigest()
 
 

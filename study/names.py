@@ -7,9 +7,10 @@ display name and colour (`study.tasks`: the registry names them); :func:`display
 
 from __future__ import annotations
 
+from leapt import config
 from study.tasks import REGISTRY, task_class
 
-METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
+METHODS: tuple[str, ...] = config.METHODS
 DISPLAY: dict[str, str] = {
     "leapt_transformer": "LEAPT-Transformer", "leapt_gru": "LEAPT-GRU",
     "baseline_s": "Baseline-S", "baseline_d": "Baseline-D",
@@ -38,8 +39,13 @@ PALETTE_RGB: tuple[tuple[int, int, int], ...] = ((117, 107, 177), (49, 163, 84),
 
 
 def rgb(name: str, index: int = 0) -> tuple[int, int, int]:
-    """The colour of a method, or the `index`-th palette colour for any other series."""
-    return METHOD_RGB.get(name, PALETTE_RGB[index % len(PALETTE_RGB)])
+    """The colour of a method or a registered task, or the `index`-th palette colour for any other
+    series."""
+    if name in METHOD_RGB:
+        return METHOD_RGB[name]
+    if name in REGISTRY:
+        return task_class(name).colour
+    return PALETTE_RGB[index % len(PALETTE_RGB)]
 
 
 def hex_colour(name: str, index: int = 0) -> str:

@@ -1,6 +1,6 @@
 """A seeded demo recordings folder for the report's tests and the report screenshot bench.
 
-Test-only data (it was `study.analysis.report.write_demo_results`): balanced, with a true method effect,
+Test-only data (it lived in the report module once): balanced, with a true method effect,
 empty `.rrd` placeholders (the report only links them).
 """
 

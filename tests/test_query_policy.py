@@ -370,6 +370,10 @@ def test_tiny_active_session(tiny_models, tmp_path):
     assert [c["id"] for c in manifest["conditions"]] == ["scripted", "ig_leapt_t", "ig_bayes"]
     assert manifest["design"][1]["condition_order"] == ["ig_leapt_t", "ig_bayes", "scripted"]
     assert manifest["design"][1]["human_poses"]["fetch_tool"] == ["far"] * 3
+    from study.manifest import SessionManifest
+
+    read = SessionManifest.read(out / "session.json")  # the design's entries round-trip beside the fields
+    assert read.query_design and read.to_dict() == manifest and list(read.to_dict()) == list(manifest)
     report = (out / "report.md").read_text()
     assert "## Query policies" in report and "targets (issue 15)" in report
     entities = read_entities(out / "P01.rrd")

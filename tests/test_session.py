@@ -167,3 +167,16 @@ def test_the_report_breaks_the_dv_down_by_answer(finished):
         none = sub[sub["query"] == ""].value.mean()
         assert float(next(r for r in rows if r[0] == "nothing asked")[3]) == pytest.approx(none, abs=5e-4)
     assert "By the participant's answer" in (finished / "report.md").read_text()
+
+
+def test_the_manifest_reads_back_as_written(finished):
+    """session.json is one dataclass (study.manifest): read back, it gives the same JSON object."""
+    import json
+
+    from study.manifest import SessionManifest
+
+    raw = json.loads((finished / "session.json").read_text())
+    manifest = SessionManifest.read(finished / "session.json")
+    assert manifest.to_dict() == raw and list(manifest.to_dict()) == list(raw)
+    assert [p.id for p in manifest.participants] == ["S01", "S02"] and not manifest.query_design
+    assert manifest.measures == ["robot_belief_kl", "human_belief_kl", "human_belief_consistent"]

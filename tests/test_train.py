@@ -128,7 +128,7 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
         return {"step": 1, "history": []}
 
     verdicts = iter([["white_table"], ["white_table"], ["white_table"]])
-    monkeypatch.setattr("leapt.train.train", fake_train)
+    monkeypatch.setattr(training, "train", fake_train)
     monkeypatch.setattr(training, "_classes_without_code",
                         lambda task, m, ds, out: next(verdicts) if m.startswith("leapt") else [])
     training.train_task_models("fetch_tool", ["leapt_gru", "baseline_s"], "pilot", tmp_path / "data", tmp_path / "ck")

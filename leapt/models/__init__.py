@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+from leapt.config import METHODS
 from leapt.models.base import ModelConfig, WorldModel
 from leapt.models.deterministic import DeterministicModel
 from leapt.models.leapt import LeaptModel
 from leapt.models.mssm import MSSMModel
 from leapt.spec import ModalitySpec
-
-METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
 
 
 def build_model(method: str, specs: list[ModalitySpec], cfg: ModelConfig) -> WorldModel:

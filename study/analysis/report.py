@@ -12,7 +12,6 @@ parts live in `report_load` (reading the folder), `report_figures`, `report_poli
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
@@ -25,6 +24,7 @@ from study.analysis.report_render import Block, render_html, render_markdown
 from study.analysis.rm_results import RMAnalysis
 from study.analysis.stats import analyze
 from study.errors import UserError
+from study.manifest import SessionManifest
 from study.outputs import atomic_write, check_output_dir
 
 METHODS, display = names.METHODS, names.display
@@ -57,23 +57,23 @@ def analyze_task(dv: pd.DataFrame, task: str, methods: list[str], source: str,
 # --------------------------------------------------------------------------- sections
 
 
-def _design_blocks(session: dict[str, Any], methods: list[str], folder: Path) -> list[Block]:
+def _design_blocks(session: SessionManifest, methods: list[str], folder: Path) -> list[Block]:
     """Design, counterbalancing and participants."""
     orders: dict[str, int] = {}
-    for p in session["participants"]:
-        key = " → ".join(display(t) for t in p["task_order"])
+    for p in session.participants:
+        key = " → ".join(display(t) for t in p.task_order)
         orders[key] = orders.get(key, 0) + 1
-    kinds = pd.Series([p["kind"] for p in session["participants"]]).value_counts()
+    kinds = pd.Series([p.kind for p in session.participants]).value_counts()
     return [
         Block("heading", "Design and counterbalancing"),
-        Block("para", f"Within-subject design: {len(session['participants'])} participants × "
-              f"{len(session['tasks'])} tasks × {len(methods)} methods "
+        Block("para", f"Within-subject design: {len(session.participants)} participants × "
+              f"{len(session.tasks)} tasks × {len(methods)} methods "
               f"({', '.join(display(m) for m in methods)}), "
-              f"{session['episodes_per_task']} episode(s) per task and method. Dependent "
-              f"variable: {session['dv']} (KL between predicted and actual human belief), "
+              f"{session.episodes_per_task} episode(s) per task and method. Dependent "
+              f"variable: {session.dv} (KL between predicted and actual human belief), "
               "averaged over episodes and steps per participant, task and method. Protocol "
-              f"{session['protocol_file']} (sha256 {session['protocol_sha256'][:12]}…), code "
-              f"{session['code_version']}, created {session['created']}."),
+              f"{session.protocol_file} (sha256 {session.protocol_sha256[:12]}…), code "
+              f"{session.code_version}, created {session.created}."),
         Block("table", headers=["Task order", "Participants"],
               rows=[[k, str(v)] for k, v in orders.items()]),
         Block("heading", "Participants"),
@@ -95,15 +95,15 @@ def _problem_blocks(problems: list[str]) -> list[Block]:
                   f"each {fix.removeprefix('its ')}.")]
 
 
-def _recording_blocks(session: dict[str, Any], folder: Path) -> list[Block]:
+def _recording_blocks(session: SessionManifest, folder: Path) -> list[Block]:
     """The participants' recordings with the command that opens each, at most MAX_LISTED of them."""
-    people = [p for p in session["participants"] if p.get("recording") is not None]
+    people = [p for p in session.participants if p.recording is not None]
     if not people:
-        return [Block("para", f"No recordings: the protocol sets record = \"{session.get('record', 'none')}\"; "
+        return [Block("para", f"No recordings: the protocol sets record = \"{session.record}\"; "
                       "results.csv holds every measure.")]
     blocks = [Block("rrd", headers=["ID", "Kind", "Task order", "Seed", "Recording", "Open with"],
-                    rows=[[p["id"], p["kind"], " → ".join(p["task_order"]), str(p["seed"]),
-                           p["recording"], str(folder / p["recording"])] for p in people[:MAX_LISTED]])]
+                    rows=[[p.id, p.kind, " → ".join(p.task_order), str(p.seed),
+                           p.recording, str(folder / p.recording)] for p in people[:MAX_LISTED]])]
     if len(people) > MAX_LISTED:
         blocks.append(Block("para", f"… and {len(people) - MAX_LISTED} more recordings in {folder} "
                             "(session.json lists every participant with its recording)."))
@@ -161,13 +161,13 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
     """Load, validate and analyse a recordings folder into report blocks."""
     session = load_session(folder)
     df = load_results(folder, session)
-    methods = method_order(list(session["methods"]))
-    dv = dv_table(df, session["dv"])
+    methods = method_order(list(session.methods))
+    dv = dv_table(df, session.dv)
     source = str(folder / "results.csv")
     # A task whose data cannot be analysed (e.g. no variance) is reported as such, with the
     # reason, while the other tasks are still analysed: the report never silently drops one.
     results: dict[str, RMAnalysis | str] = {}
-    for t in session["tasks"]:
+    for t in session.tasks:
         try:
             results[t] = analyze_task(dv, t, methods, source, padjust)
         except UserError as err:
@@ -181,10 +181,10 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
         if isinstance(res, str):
             blocks += [Block("heading", display(task)), Block("para", f"Not analysed: {res}")]
         else:
-            blocks += _task_blocks(df, res, task, methods, session["dv"])
-        blocks += _answer_blocks(df, task, methods, session["dv"])
+            blocks += _task_blocks(df, res, task, methods, session.dv)
+        blocks += _answer_blocks(df, task, methods, session.dv)
     blocks += query_policy_blocks(df, session, methods, source, padjust)
-    return f"{TITLE}: {session['study']}", blocks
+    return f"{TITLE}: {session.study}", blocks
 
 
 def write_report(folder: str | Path, out: str | Path | None = None,

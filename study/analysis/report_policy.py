@@ -7,7 +7,6 @@ issue-15 targets.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -19,6 +18,7 @@ from study.analysis.report_render import Block
 from study.analysis.rm_results import RMAnalysis
 from study.analysis.stats import analyze
 from study.errors import UserError
+from study.manifest import SessionManifest
 from study.names import display
 
 POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cannot see)"),
@@ -28,10 +28,10 @@ POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cann
 TARGET_TOLERANCE = 0.10  # issue 15: the model-driven policy within 10 % of the Bayes-driven one
 
 
-def _condition_roles(session: dict[str, Any]) -> dict[str, str]:
+def _condition_roles(session: SessionManifest) -> dict[str, str]:
     """Which condition is the scripted, the model-driven and the Bayes-driven policy."""
     roles: dict[str, str] = {}
-    for c in session.get("conditions", []):
+    for c in session.design.get("conditions", []):
         opts = next(iter(c.get("options", {}).values()), {})
         if opts.get("policy", "scripted") == "scripted":
             roles.setdefault("scripted", c["id"])
@@ -102,16 +102,16 @@ def _target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: di
     return rows
 
 
-def query_policy_blocks(df: pd.DataFrame, session: dict[str, Any], methods: list[str], source: str,
+def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: list[str], source: str,
                         padjust: str = "bonf") -> list[Block]:
     """The "Query policies" section (sessions with a query design): per task, the robot's
     per-episode measures by condition and human pose, a one-way repeated-measures ANOVA over the
     policy conditions for each measure (and for each method's final robot-belief KL), and the
     issue-15 targets."""
-    if "conditions" not in session or "condition" not in df.columns:
+    if not session.query_design or "condition" not in df.columns:
         return []
-    conditions = [c["id"] for c in session["conditions"]]
-    labels = {c["id"]: c.get("label", c["id"]) for c in session["conditions"]}
+    conditions = [c["id"] for c in session.design["conditions"]]
+    labels = {c["id"]: c.get("label", c["id"]) for c in session.design["conditions"]}
     blocks = [Block("heading", "Query policies"),
               Block("para", "Robot query policy as a within-subject factor: "
                     + ", ".join(f"{c} = {labels[c]}" for c in conditions)
@@ -122,7 +122,7 @@ def query_policy_blocks(df: pd.DataFrame, session: dict[str, Any], methods: list
         return blocks + [Block("para", "Only one policy condition: nothing to compare.")]
     roles = _condition_roles(session)
     robot = df[df["method"] == ROBOT_METHOD]
-    for task in session["tasks"]:
+    for task in session.tasks:
         blocks += _policy_task_blocks(df, robot[robot["task"] == task], task, methods, conditions,
                                       labels, roles, source, padjust)
     return blocks

@@ -8,7 +8,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `evaluate` sub-command."""
-    from study.evaluation.run import METHODS
+    from study.names import METHODS
     from study.tasks import task_names
 
     p = sub.add_parser("evaluate", help="score the methods on test episodes (robot belief, visual PT, belief PT)",

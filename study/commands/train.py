@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from leapt import config
 from study.errors import UserError
 
-METHOD_CHOICES = ("all", "leapt_transformer", "leapt_gru", "baseline_s", "baseline_d", "perspective")
+METHOD_CHOICES = ("all", *config.METHODS, config.PERSPECTIVE)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

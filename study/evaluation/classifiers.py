@@ -15,7 +15,6 @@ checksum, the class names and the held-out accuracy.
 
 from __future__ import annotations
 
-import hashlib
 import io
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,12 +24,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from leapt.train import load_error
+from leapt.train import content_checksum, load_error
 from study.outputs import atomic_write
 from study.tasks import Task, make_task, task_class, task_names
 
 VIEWS = ("world", "ego")
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the weights' checksum is leapt.train.content_checksum, as for every model
 DEFAULT_ROOT = Path("checkpoints/classifiers")
 TARGET_ACCURACY = 0.99  # SPEC §5: the instrument must be at least this accurate on held-out renders
 
@@ -133,7 +132,7 @@ class Classifier:
         buf = io.BytesIO()
         torch.save({"format": FORMAT_VERSION, "task": self.task, "view": self.view, "classes": self.classes,
                     "accuracy": self.accuracy, "n_train": self.n_train, "n_test": self.n_test, "seed": self.seed,
-                    "state_dict": state, "checksum": state_checksum(state)}, buf)
+                    "state_dict": state, "checksum": content_checksum(state)}, buf)
         atomic_write(path, buf.getvalue())  # a kill mid-save leaves the old checkpoint, never half
         return path
 
@@ -160,7 +159,7 @@ class Classifier:
                 not all(isinstance(c, str) for c in ck["classes"]) or not ck["classes"]:
             raise ValueError(f"{path}: field `state_dict` or `classes` holds values of the wrong type; the file was not "
                              "written by `leapt-study classifiers train`, delete it and retrain")
-        if state_checksum(state) != ck["checksum"]:
+        if content_checksum(state) != ck["checksum"]:
             raise ValueError(f"{path}: checksum mismatch (corrupt file); delete it and retrain")
         model = SmallCNN(len(ck["classes"]))
         try:
@@ -184,17 +183,6 @@ _TYPE_NAMES = {"state_dict": "a dict of tensors", "checksum": "a string", "class
 def _a(name: str) -> str:
     """`name` with its indefinite article (`an int`, `a list`)."""
     return f"{'an' if name[:1] in tuple('aeiou') else 'a'} {name}"
-
-
-def state_checksum(state: dict[str, torch.Tensor]) -> str:
-    """SHA-256 over the parameter names and raw bytes, in key order."""
-    h = hashlib.sha256()
-    for name in sorted(state):
-        buf = io.BytesIO()
-        np.save(buf, state[name].detach().cpu().numpy(), allow_pickle=False)
-        h.update(name.encode())
-        h.update(buf.getvalue())
-    return h.hexdigest()
 
 
 # ---- training -------------------------------------------------------------------------------

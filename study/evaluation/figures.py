@@ -67,7 +67,7 @@ def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
                 ax.plot(steps, mu, ls, marker="o" if m != LIMIT else None, ms=3, color=COLOURS.get(m), label=LABELS.get(m, m))
                 ax.fill_between(steps, mu - hw, mu + hw, color=COLOURS.get(m), alpha=0.15, lw=0)
             if i == 0:
-                ax.set_title(task.replace("_", "-"))
+                ax.set_title(names.display(task), color=names.hex_colour(task))
             if j == 0:
                 ax.set_ylabel(f"{ROW_TITLES[measure]}\nKL (nats)")
             if i == 2:

@@ -18,10 +18,11 @@ import numpy as np
 import pandas as pd
 
 from study.evaluation.episode import LIMIT  # the exact-sampler row
+from study.names import METHODS
 from study.tasks import task_class
 
-LEAPT = ("leapt_transformer", "leapt_gru")
-BASELINES = ("baseline_s", "baseline_d")
+LEAPT = tuple(m for m in METHODS if m.startswith("leapt_"))
+BASELINES = tuple(m for m in METHODS if m.startswith("baseline_"))
 WIN_TARGET = 0.8
 FB_LEAPT, FB_BASELINE = 0.95, 0.6
 

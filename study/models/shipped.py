@@ -35,12 +35,12 @@ import torch
 from torch import nn
 
 import leapt
-from leapt.config import config_diff
+from leapt.config import METHODS, PERSPECTIVE, config_diff
 from leapt.data import roles_read
 from leapt.dataset_io import DatasetError, load_dataset
 from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
-from leapt.train import build_module, evaluate
+from leapt.train import build_module, content_checksum, evaluate
 from study.errors import UserError
 from study.evaluation.classifiers import Classifier, SmallCNN
 from study.tasks import model_config, task_class
@@ -48,7 +48,7 @@ from study.tasks import model_config, task_class
 FORMAT = "leapt-shipped/1"
 DEFAULT_FOLDER = Path("models/pilot")
 SIZE_LIMIT_BYTES = 40 * 1024 * 1024  #: the whole shipped folder (issue 11)
-WORLD_NAMES: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d", "perspective")
+WORLD_NAMES: tuple[str, ...] = (*METHODS, PERSPECTIVE)
 CLASSIFIER_VIEWS: tuple[str, ...] = ("world", "ego")
 HELDOUT_DIR = "heldout"
 SAMPLE_EPISODES = 4  #: held-out episodes shipped per task to re-check the figures
@@ -97,16 +97,6 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def tensors_checksum(tensors: dict[str, torch.Tensor]) -> str:
-    """sha256 over names, dtypes, shapes and bytes, in name order (0-d tensors included)."""
-    h = hashlib.sha256()
-    for k in sorted(tensors):
-        t = tensors[k].detach().cpu().contiguous()
-        h.update(f"{k}|{t.dtype}|{tuple(t.shape)}".encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()
-
-
 def architecture(state_dict: dict[str, torch.Tensor]) -> str:
     """sha256 of the parameter layout (names and shapes, not values or dtypes)."""
     text = "\n".join(f"{k}:{tuple(state_dict[k].shape)}" for k in sorted(state_dict))
@@ -145,7 +135,7 @@ def write_model(folder: Path, task: str, name: str, tensors: dict[str, torch.Ten
     floats = {str(v.dtype).removeprefix("torch.") for v in tensors.values() if v.is_floating_point()}
     sidecar["weights"] = {
         "file": weights.name, "dtype": ",".join(sorted(floats)), "parameters": int(sum(v.numel() for v in tensors.values())),
-        "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "content_checksum": tensors_checksum(tensors),
+        "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest(), "content_checksum": content_checksum(tensors),
     }
     path = out / f"{name}.json"
     _atomic_bytes(path, (json.dumps(sidecar, indent=2, sort_keys=True) + "\n").encode())
@@ -198,7 +188,7 @@ def read_model(folder: Path, task: str, name: str) -> tuple[dict, dict[str, torc
     if meta.get("sidecar_sha256") != hashlib.sha256(_canonical(sidecar)).hexdigest():
         raise ShippedModelError(f"{side}: its content does not match the checksum stored in {weights.name} "
                                 f"(the sidecar was edited); restore it from git or {retrain_hint(task, name)}")
-    if tensors_checksum(tensors) != sidecar["weights"].get("content_checksum"):
+    if content_checksum(tensors) != sidecar["weights"].get("content_checksum"):
         raise ShippedModelError(f"{weights}: tensors do not match field `weights.content_checksum` of {side.name}; {retrain_hint(task, name)}")
     return sidecar, tensors
 

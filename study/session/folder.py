@@ -19,6 +19,7 @@ from leapt.nets import native_bf16
 from leapt.train import code_version
 from study import outputs, results
 from study.errors import Stopped, UserError
+from study.manifest import ParticipantEntry, SessionManifest
 from study.session.models import check_models
 from study.session.protocol import Protocol, id_problem, study_tasks
 from study.session.query_policy import manifest_entries
@@ -116,21 +117,21 @@ def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _manifest(protocol: Protocol, out: Path, checksums: dict) -> dict:
-    return {
-        "study": protocol.study, "protocol_file": str(protocol.path), "protocol_sha256": protocol.sha256,
-        "protocol": protocol.raw, "code_version": code_version(), "tasks": list(protocol.tasks),
-        "methods": list(protocol.methods), "episodes_per_task": protocol.episodes_per_task,
-        "particles": protocol.particles, "seed": protocol.seed, "counterbalance": protocol.counterbalance, "dv": results.DV,
-        "measures": list(results.MEASURE_NAMES), "model_preset": protocol.preset, "checkpoints": checksums,
-        "participants": [{"id": s.id, "kind": "replay" if s.kind == "keylog" else s.kind, "task_order": protocol.task_order(i), "seed": s.seed,
-                          "recording": None if protocol.record == "none" else f"{s.id}.rrd"}
-                         for i, s in enumerate(protocol.participants)],
-        "record": protocol.record,
-        "autocast": "bf16" if native_bf16() else "fp32",  # the live beliefs' arithmetic (leapt.nets.native_bf16)
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        **manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
-    }
+def _manifest(protocol: Protocol, checksums: dict) -> SessionManifest:
+    return SessionManifest(
+        study=protocol.study, protocol_file=str(protocol.path), protocol_sha256=protocol.sha256,
+        protocol=protocol.raw, code_version=code_version(), tasks=list(protocol.tasks),
+        methods=list(protocol.methods), episodes_per_task=protocol.episodes_per_task,
+        particles=protocol.particles, seed=protocol.seed, counterbalance=protocol.counterbalance, dv=results.DV,
+        measures=list(results.MEASURE_NAMES), model_preset=protocol.preset, checkpoints=checksums,
+        participants=[ParticipantEntry(s.id, "replay" if s.kind == "keylog" else s.kind, protocol.task_order(i), s.seed,
+                                       None if protocol.record == "none" else f"{s.id}.rrd")
+                      for i, s in enumerate(protocol.participants)],
+        record=protocol.record,
+        autocast="bf16" if native_bf16() else "fp32",  # the live beliefs' arithmetic (leapt.nets.native_bf16)
+        created=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        design=manifest_entries(protocol),  # conditions, condition orders, human poses (query designs only)
+    )
 
 
 def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> bool:
@@ -139,16 +140,15 @@ def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Pat
     as this CPU allows for a new session, as session.json says for a resumed one (so that it
     reproduces the rows it already wrote)."""
     checksums = check_models(protocol, checkpoints)
-    manifest_path = out / "session.json"
     old = check_out_folder(protocol, out, fresh)
     if fresh and old is not None:
         clear_previous_session(out, old)
     out.mkdir(parents=True, exist_ok=True)
     (out / "session.json.tmp").unlink(missing_ok=True)
     if old is None or fresh:
-        manifest = _manifest(protocol, out, checksums)
-        outputs.atomic_write(manifest_path, json.dumps(manifest, indent=2) + "\n")
-        return manifest["autocast"] == "bf16"
+        manifest = _manifest(protocol, checksums)
+        manifest.write(out)
+        return manifest.autocast == "bf16"
     return old.get("autocast", "bf16") == "bf16"  # sessions before the field always autocast
 
 

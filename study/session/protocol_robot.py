@@ -66,7 +66,7 @@ def task_poses(task: str) -> tuple[str, ...]:
 
 
 def robot_tables(c: Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, Any]]:
-    """The robot policy options per task (see study.tasks.robot.make_policy), checked."""
+    """The robot policy options per task (see study.tasks.make_policy), checked."""
     robot = c.get(raw, "robot", "", dict, required=False, default={})
     c.no_unknown(robot, {*study_tasks(), "conditions"}, "robot")
     out: dict[str, dict[str, Any]] = {}

@@ -257,7 +257,7 @@ class Task(ABC):
 
     @classmethod
     def session_policy(cls, **params) -> RobotPolicy:
-        """The scripted robot of the study sessions (`study.tasks.robot.make_policy`), with its policy
+        """The scripted robot of the study sessions (`study.tasks.make_policy`), with its policy
         parameters; a task without one is not a study task."""
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
 

@@ -55,7 +55,7 @@ class FalseBelief(Task):
 
     name = "false_belief"
     display_name = "False-Belief"
-    colour = (222, 45, 38)
+    colour = (227, 26, 28)
     T = 5
     presets = {  # paper: 30 episodes x T5, 100 epochs; pilot: 1,350 steps
         "paper": TrainPreset("paper", 30, 5, epochs=100, pt_epochs=100, lr=3e-4, ckpt_every=10),

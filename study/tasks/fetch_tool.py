@@ -120,7 +120,7 @@ class FetchTool(Task):
 
     name = "fetch_tool"
     display_name = "Fetch-Tool"
-    colour = (117, 107, 177)
+    colour = (106, 61, 154)
     T = 5
     # paper: 100 episodes x T5, 400 epochs. pilot: data that covers the test (balanced, the session
     # policy mixed in), as many steps as fit 15 minutes for all five models (1,700 steps).

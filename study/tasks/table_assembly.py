@@ -40,7 +40,7 @@ class TableAssembly(Task):
 
     name = "table_assembly"
     display_name = "Table-Assembly"
-    colour = (49, 163, 84)
+    colour = (51, 160, 44)
     T = 10
     # paper: 300 episodes x T10, 700 epochs. pilot: 884 steps (T = 10 costs twice per step); d_chi
     # gets 50 epochs (3,400 steps, ~7 min): at 10 it drew no socket and every low view it rendered
