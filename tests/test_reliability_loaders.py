@@ -20,6 +20,7 @@ from leapt.train import CheckpointError, read_checkpoint, save_checkpoint
 from study.cli import main
 from study.errors import UserError
 from study.evaluation.classifiers import (
+    FORMAT_VERSION,
     Classifier,
     SmallCNN,
     checkpoint_path,
@@ -177,7 +178,7 @@ def _classifier(classes=("a", "b")):
 
 
 def _clf_fields(**changes):
-    ck = {"format": 1, "task": TASK, "view": "world", "classes": ["a", "b"], "accuracy": 0.5, "n_train": 1,
+    ck = {"format": FORMAT_VERSION, "task": TASK, "view": "world", "classes": ["a", "b"], "accuracy": 0.5, "n_train": 1,
           "n_test": 1, "seed": 0, "state_dict": {}, "checksum": ""}
     ck.update(changes)
     return {k: v for k, v in ck.items() if v is not ...}
@@ -191,7 +192,7 @@ CLASSIFIERS = [
     ("classes an int", lambda p: torch.save(_clf_fields(classes=2), p), "field `classes` is an int"),
     ("classes of ints", lambda p: torch.save(_clf_fields(classes=[1, 2]), p), "`classes` holds values"),
     ("accuracy text", lambda p: torch.save(_clf_fields(accuracy="high"), p), "field `accuracy` is a str"),
-    ("malicious", lambda p: torch.save({"format": 1, "state_dict": _Payload(p.parent / "PWNED")}, p),
+    ("malicious", lambda p: torch.save({"format": FORMAT_VERSION, "state_dict": _Payload(p.parent / "PWNED")}, p),
      "refused: not a plain tensor checkpoint"),
     ("truncated", lambda p: (_classifier().save(p), p.write_bytes(p.read_bytes()[:200])), "truncated or corrupt"),
 ]
