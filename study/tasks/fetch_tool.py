@@ -15,15 +15,17 @@ from leapt.presets import TrainPreset
 from study.tasks import scene
 from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
 from study.tasks.fetch_tool_policy import FetchToolPolicy
-from study.tasks.vocab import Vocab
+from study.tasks.fetch_tool_vocab import (
+    TOOLS,
+    consistent_tools,
+    tool_colour,
+    tool_type,
+    vocabulary,
+)
 
 #: the evaluation's robot: silent, then colour, then type, then it fetches what the answers pinned
 TEST_SCRIPT = (("idle", "none"), ("idle", "colour"), ("idle", "type"))
-TOOLS = ("brown_cabinet", "white_cabinet", "brown_table", "white_table", "red_machine", "blue_machine")
-TYPES = ("cabinet", "table", "machine")
-COLOURS = ("brown", "white", "red", "blue")
 RGBA = {"brown": "0.5 0.3 0.12 1", "white": "0.96 0.96 0.96 1", "red": "0.9 0.12 0.1 1", "blue": "0.15 0.3 0.95 1"}
-TOOL_KEYS = dict(zip(TOOLS, "123456", strict=True))
 
 SEATS = {  # eye, look-at target
     "near": (np.array([0.0, -0.55, 1.05]), np.array([0.0, 0.05, 0.98])),
@@ -33,56 +35,6 @@ SCREEN_Y, SCREEN_Z = 0.05, 1.0
 ICON_POS = np.array([0.0, SCREEN_Y - 0.016, SCREEN_Z])
 SHELF = {tool: np.array([0.95, -0.5 + 0.2 * i, 0.0]) for i, tool in enumerate(TOOLS)}
 DELIVERY = np.array([0.35, 0.18, 0.74])
-
-
-def tool_type(tool: str) -> str:
-    return tool.split("_")[1]
-
-
-def tool_colour(tool: str) -> str:
-    return tool.split("_")[0]
-
-
-def consistent_tools(answer: str) -> np.ndarray:
-    """Mask over TOOLS of the tools an answer is true of ("nothing" rules nothing out)."""
-    kind, _, value = answer.partition(":")
-    if kind == "tool":
-        return np.array([t == value for t in TOOLS])
-    if kind == "type":
-        return np.array([tool_type(t) == value for t in TOOLS])
-    if kind == "colour":
-        return np.array([tool_colour(t) == value for t in TOOLS])
-    return np.ones(len(TOOLS), dtype=bool)
-
-
-def _vocab() -> Vocab:
-    answers = ("nothing",) + tuple(f"tool:{t}" for t in TOOLS) + tuple(f"type:{t}" for t in TYPES) + tuple(
-        f"colour:{c}" for c in COLOURS
-    )
-    label = {"nothing": "nothing / don't know"}
-    label.update({f"tool:{t}": t.replace("_", " ") for t in TOOLS})
-    label.update({f"type:{t}": t for t in TYPES})
-    label.update({f"colour:{c}": c for c in COLOURS})
-    keys = {"nothing": "n", **{f"tool:{t}": k for t, k in TOOL_KEYS.items()}}
-    keys.update({"type:cabinet": "c", "type:table": "t", "type:machine": "m"})
-    keys.update({"colour:brown": "b", "colour:white": "w", "colour:red": "r", "colour:blue": "u"})
-    types = tuple(f"type:{t}" for t in TYPES)
-    colours = tuple(f"colour:{c}" for c in COLOURS)
-    return Vocab(
-        queries=("none", "which", "type", "colour"),
-        answers=answers,
-        query_text={
-            "none": "(the robot says nothing)",
-            "which": "Which tool do you see on the screen?",
-            "type": "What type of tool is on the screen?",
-            "colour": "What colour is the tool on the screen?",
-        },
-        answer_label=label,
-        keys=keys,
-        # A person asked "which" may answer less specifically; the options allow it.
-        options={"none": ("nothing",), "which": answers, "type": ("nothing",) + types, "colour": ("nothing",) + colours},
-        coarser={f"tool:{t}": (f"type:{tool_type(t)}", f"colour:{tool_colour(t)}") for t in TOOLS},
-    )
 
 
 def _icon_xml(tool: str) -> str:
@@ -135,7 +87,7 @@ class FetchTool(Task):
     # the far seat is the robot's own seat and the human's in role-swapped episodes
     human_poses = {"near": {"human_seat": "near"}, "far": {"human_seat": "far"}}
     commit_prefix = "fetch:"
-    vocab = _vocab()
+    vocab = vocabulary()
     robot_actions = ("idle",) + tuple(f"fetch:{t}" for t in TOOLS) + ("assemble", "switch_seats")
     human_actions = ("idle",)
     label_name = "tool"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from study.tasks.fetch_tool_vocab import answer_tools, tool_colour, tool_type
 from study.tasks.robot import NONE, HasMessage, RobotPolicy
 
 
@@ -30,20 +31,14 @@ class FetchToolPolicy(RobotPolicy):
 
     def consistent(self, answer: str) -> set[str] | None:
         """Tools consistent with one answer (None: the answer says nothing about the tool)."""
-        kind, _, value = answer.partition(":")
-        if kind == "tool":
-            return {t for t in self.tools if t == value}
-        if kind == "colour":
-            return {t for t in self.tools if t.split("_")[0] == value}
-        if kind == "type":
-            return {t for t in self.tools if t.split("_", 1)[1] == value}
-        return None
+        fits = answer_tools(answer)
+        return None if fits is None else fits & set(self.tools)
 
     def _splits(self, query: str) -> bool:
         if query == "which":
             return len(self.candidates) > 1
-        part = 0 if query == "colour" else 1
-        return len({t.split("_", 1)[part] for t in self.candidates}) > 1
+        of = tool_colour if query == "colour" else tool_type
+        return len({of(t) for t in self.candidates}) > 1
 
     def act(self, step: HasMessage) -> tuple[str, str]:
         if self.fetched is not None:

@@ -5,24 +5,19 @@ move in the step it was asked, so the policy shifts what it heard by its own las
 from __future__ import annotations
 
 from study.tasks.robot import CANNOT_SEE, NONE, HasMessage, RobotPolicy
+from study.tasks.table_assembly_scene import BIN_CLASSES, GRID, HOLE_VALUES, TABLE_LIMIT, d_bin
 
-# Table-Assembly: d = hole_x - table_x on a grid of 0.04; k = d / 0.04.
-GRID = 0.04
-K_MAX = 15  # |d| <= 0.24 + 0.36 (hole range + the robot's reach)
-BINS = {"aligned": (0, 0), "small": (1, 1), "medium": (2, 3), "large": (4, K_MAX)}
+# The robot reasons on the grid: k = d / GRID, with d = hole_x - table_x.
+K_MAX = int(round((float(abs(HOLE_VALUES).max()) + TABLE_LIMIT) / GRID))  # the hole range plus the robot's reach
 SHIFT = {"table_right": -1, "table_left": +1}  # moving the table +x lowers d by one grid step
 
 
 def answer_values(answer: str) -> set[int] | None:
-    """Grid values k consistent with one Table-Assembly answer (None: no information)."""
-    if answer == "aligned":
-        return {0}
-    side, _, size = answer.partition("_")
-    if side not in ("left", "right") or size not in BINS:
+    """Grid values k consistent with one Table-Assembly answer (None: no information): those whose
+    offset the task's answer bins (`d_bin`) name so."""
+    if answer not in BIN_CLASSES:
         return None
-    lo, hi = BINS[size]
-    sign = 1 if side == "right" else -1
-    return {sign * k for k in range(lo, hi + 1)}
+    return {k for k in range(-K_MAX, K_MAX + 1) if d_bin(round(k * GRID, 4)) == answer}
 
 
 class TableAssemblyPolicy(RobotPolicy):
