@@ -12,14 +12,15 @@ export MUJOCO_GL ?= egl
 .PHONY: demo test lint previews models
 
 # The demo needs the package only; the tests add their tools and Ray (the optional cluster extra).
+# --no-compile: Python compiles each module when it is first imported instead of pip compiling
+# every file of every package up front (install 88 s instead of 157 s on a fresh clone here).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e .
+	$(VENV)/bin/pip install --quiet --no-compile -e .
 	touch $(STAMP)
 
 $(TEST_STAMP): $(STAMP)
-	$(VENV)/bin/pip install --quiet -e '.[test,cluster]'
+	$(VENV)/bin/pip install --quiet --no-compile -e '.[test,cluster]'
 	touch $(TEST_STAMP)
 
 # The pilot study on the shipped models (nothing is trained); prints where the recordings and the
