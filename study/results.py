@@ -134,9 +134,6 @@ class TidyTable:
     def as_text(self, rows: Iterable[dict]) -> list[dict[str, str]]:
         return [{f: "" if r.get(f) is None else str(r[f]) for f in self.fields} for r in rows]
 
-    def has(self, group: tuple) -> bool:
-        return tuple(str(g) for g in group) in self.groups
-
     def add(self, group: tuple, rows: Iterable[dict]) -> bool:
         """Write `rows` as `group`; returns False (and writes nothing) when the group is already
         there with exactly these rows, and raises ValueError when it is there with other rows."""

@@ -7,7 +7,8 @@ from types import SimpleNamespace
 import pytest
 
 from participants.scripted import ScriptedParams, ScriptedParticipant
-from study.session.dialogue import ROW_FIELDS, run_dialogue_episode
+from study.results import DIALOGUE_LOG_FIELDS as ROW_FIELDS
+from study.session.dialogue import run_dialogue_episode
 from study.tasks import make_policy, make_task
 from study.tasks.fetch_tool_policy import FetchToolPolicy
 from study.tasks.table_assembly_policy import TableAssemblyPolicy

@@ -29,8 +29,7 @@ def load_results(folder: Path, session: SessionManifest) -> pd.DataFrame:
     if not path.is_file():
         raise UserError(f"{path} is missing; the session runner writes it next to session.json.")
     try:
-        df = pd.read_csv(path, dtype={"participant": str, "task": str, "method": str,
-                                      "measure": str})
+        df = pd.read_csv(path, dtype=results.dtypes(("participant", "task", "method", "measure")))
     except UnicodeDecodeError as err:
         raise UserError(f"{path} is not UTF-8 text (byte {err.start}: {err.reason}); regenerate it "
                         "with `leapt-study run`.") from None

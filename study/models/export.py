@@ -20,7 +20,7 @@ from leapt.dataset_io import Dataset, DatasetError, load_dataset, save_dataset
 from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
 from leapt.train import CheckpointError, build_module, code_version, read_checkpoint
-from study.evaluation.classifiers import Classifier, SmallCNN
+from study.evaluation.classifiers import SmallCNN, load_stored_classifier
 from study.evaluation.classifiers import checkpoint_path as clf_path
 from study.models.shipped import (
     BF16_RTOL,
@@ -163,12 +163,10 @@ def _export_classifier(task: str, view: str, src: Path, out: Path, log: Callable
 
     path = clf_path(task, view, src / "classifiers")
     name = classifier_name(view)
-    if not path.is_file():
-        raise ShippedModelError(f"{path}: missing; train it with `leapt-study classifiers train --task {task} --out {src / 'classifiers'}`")
     try:
-        clf = Classifier.load(path)
-    except (ValueError, RuntimeError, KeyError) as err:
-        raise ShippedModelError(f"{str(err).splitlines()[0]}") from None
+        clf = load_stored_classifier(task, view, src / "classifiers")  # missing, corrupt or stale: one sentence
+    except ValueError as err:
+        raise ShippedModelError(str(err)) from None
     state = {k: v.detach().cpu() for k, v in clf.model.state_dict().items()}
     if architecture(state) != architecture(SmallCNN(len(clf.classes)).state_dict()):
         raise ShippedModelError(f"{path}: made for another classifier network than the code's; retrain it with "

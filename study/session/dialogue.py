@@ -15,9 +15,6 @@ from participants.base import Participant
 from study import results
 from study.tasks.robot import RobotPolicy
 
-ROW_FIELDS = results.DIALOGUE_LOG_FIELDS  # a keyboard session's log (`leapt-study record`)
-DIALOGUE_FIELDS = results.DIALOGUE_FIELDS  # the results columns of one exchange
-
 
 def session_episode_seed(seed: int, episode: int) -> int:
     """The task seed of ``episode`` in a session seeded ``seed``."""
@@ -62,17 +59,17 @@ def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, epi
 
 
 def exchange_columns(d: DialogueStep, fmt: Callable[[float], str] = repr) -> dict[str, str]:
-    """The DIALOGUE_FIELDS of one step as text (all empty where nothing was asked); `fmt`
+    """The `study.results.DIALOGUE_FIELDS` of one step as text (all empty where nothing was asked); `fmt`
     writes the response time."""
     if d.query in (None, "none"):
-        return dict.fromkeys(DIALOGUE_FIELDS, "")
+        return dict.fromkeys(results.DIALOGUE_FIELDS, "")
     return {"query": d.query, "answer": d.step.message, "honest_answer": d.honest_answer or "",
             "response_time": "" if d.response_time is None else fmt(d.response_time)}
 
 
 def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
                          seed: int) -> list[dict]:
-    """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`ROW_FIELDS`.
+    """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`study.results.DIALOGUE_LOG_FIELDS`.
 
     ``response_time`` and ``honest_answer`` are None on steps where the robot asks nothing.
     """
@@ -84,7 +81,7 @@ def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participan
 
 def write_rows(path: str | os.PathLike[str], rows: Iterable[dict]) -> None:
     """Append rows to a CSV (header written when the file is new); flushed and fsynced."""
-    results.append_rows(path, rows, ROW_FIELDS)
+    results.append_rows(path, rows, results.DIALOGUE_LOG_FIELDS)
 
 
 def run_episodes(task: Any, policy: RobotPolicy, participant: Participant, seeds: list[int],

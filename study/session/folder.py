@@ -14,15 +14,18 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from leapt.nets import native_bf16
 from leapt.train import code_version
 from study import outputs, results
 from study.errors import Stopped, UserError
+from study.manifest import FILE as MANIFEST
 from study.manifest import ParticipantEntry, SessionManifest
 from study.session.models import check_models
-from study.session.protocol import Protocol, id_problem, study_tasks
+from study.session.protocol import Protocol, id_problem
 from study.session.query_policy import manifest_entries
+from study.tasks import study_task_names
 
 SESSION_FILES = ("results.csv", "timing.json", "report.md", "report.html")
 
@@ -48,9 +51,9 @@ def check_out_folder(protocol: Protocol, out: Path, fresh: bool) -> dict | None:
     one holding another study is refused; one holding another protocol of this study needs --fresh.
     """
     outputs.check_output_dir(out, "--out")
-    manifest_path = out / "session.json"
+    manifest_path = out / MANIFEST
     if not manifest_path.is_file():
-        others = sorted(p.name for p in out.iterdir() if p.name != "session.json.tmp") if out.is_dir() else []
+        others = sorted(p.name for p in out.iterdir() if p.name != f"{MANIFEST}.tmp") if out.is_dir() else []
         if others:
             shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
             raise UserError(f"{out}: holds files ({shown}) but no session.json, so it is no session folder of "
@@ -72,7 +75,7 @@ def clear_previous_session(out: Path, old: dict) -> None:
     people = old.get("participants") if isinstance(old.get("participants"), list) else []
     ids = [p.get("id") for p in people if isinstance(p, dict)]
     ids = [i for i in ids if isinstance(i, str) and id_problem(i) is None]
-    tasks = [t for t in old.get("tasks", []) if t in study_tasks()] if isinstance(old.get("tasks"), list) else []
+    tasks = [t for t in old.get("tasks", []) if t in study_task_names()] if isinstance(old.get("tasks"), list) else []
     names = [*(f"parts/{i}{ext}" for i in ids for ext in (".csv", ".csv.tmp", ".done", ".done.tmp")),
              *(f"{i}.rrd" for i in ids), *SESSION_FILES, *(f"{n}.tmp" for n in SESSION_FILES),
              *(f"figures/{t}_{kind}.png" for t in tasks for kind in ("box", "kl_steps"))]
@@ -88,7 +91,7 @@ def remove_unfinished(protocol: Protocol, out: Path) -> None:
     of participants that did not finish (a stopped worker cannot remove its own; a rerun
     rebuilds them)."""
     names = [*(f"parts/{s.id}{ext}.tmp" for s in protocol.participants for ext in (".csv", ".done")),
-             *(f"{n}.tmp" for n in ("session.json", *SESSION_FILES)),
+             *(f"{n}.tmp" for n in (MANIFEST, *SESSION_FILES)),
              *(f"{s.id}.rrd" for s in protocol.participants if not (out / "parts" / f"{s.id}.done").exists())]
     for name in names:
         (out / name).unlink(missing_ok=True)
@@ -134,17 +137,23 @@ def _manifest(protocol: Protocol, checksums: dict) -> SessionManifest:
     )
 
 
-def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot")) -> bool:
+_UNREAD = object()
+
+
+def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot"),
+            old: Any = _UNREAD) -> bool:
     """Check the models (before touching the output folder), then the folder, and write the
     session manifest. Nothing is trained here. Returns whether the live beliefs autocast to bf16:
     as this CPU allows for a new session, as session.json says for a resumed one (so that it
-    reproduces the rows it already wrote)."""
+    reproduces the rows it already wrote). `old`: what `check_out_folder` returned, when the
+    caller has checked the folder already."""
     checksums = check_models(protocol, checkpoints)
-    old = check_out_folder(protocol, out, fresh)
+    if old is _UNREAD:
+        old = check_out_folder(protocol, out, fresh)
     if fresh and old is not None:
         clear_previous_session(out, old)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "session.json.tmp").unlink(missing_ok=True)
+    (out / f"{MANIFEST}.tmp").unlink(missing_ok=True)
     if old is None or fresh:
         manifest = _manifest(protocol, checksums)
         manifest.write(out)

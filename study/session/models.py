@@ -61,8 +61,3 @@ def check_models(protocol: Protocol, models: Path) -> dict:
             classifier(task_name, "ego", models)
     return checksums
 
-
-def forget() -> None:
-    """Empty this process's cache (a test that rewrites a models folder in place)."""
-    _MODELS.clear()
-    _CLASSIFIERS.clear()

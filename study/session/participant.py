@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import signal
 import time
-from contextlib import closing
+from contextlib import closing, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +31,6 @@ from participants.replay import ReplayParticipant
 from study import outputs, results
 from study.errors import UserError
 from study.evaluation import metrics
-from study.recording.layout import BELIEFS
 from study.recording.verify import verify_recording
 from study.recording.writer import SessionRecording, dialog_entry
 from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns
@@ -121,7 +120,7 @@ def run_step(run: Run, task: Any, lives: dict, clf: Any, design: TaskDesign, pla
             for m in lives for measure in results.MEASURE_NAMES]
     if run.rec is not None:
         t0 = time.perf_counter()
-        kls = {name: {m: values[m][f"{name}_kl"] for m in lives} for name in BELIEFS}
+        kls = {ms.belief: {m: values[m][ms.name] for m in lives} for ms in results.SESSION_MEASURES if ms.kind == "kl"}
         run.rec.log_step(task.name, plan.episode, step, scene_snapshot(task), beliefs, kls, dialog,
                          session_time=run.session_time, decision=decision)
         run.rerun_s += time.perf_counter() - t0
@@ -234,10 +233,8 @@ def run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
         return run_participant(job, protocol=protocol)
     except BaseException as err:
         for path, rec in list(_OPEN.items()):
-            try:
+            with suppress(Exception):  # the file is removed anyway
                 rec.close()  # type: ignore[attr-defined]
-            except Exception:  # noqa: BLE001 - the file is removed anyway
-                pass
             Path(path).unlink(missing_ok=True)
             _OPEN.pop(path, None)
         if isinstance(err, KeyLogError):

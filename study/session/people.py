@@ -3,6 +3,8 @@ recorded key logs before any work (they must fit the protocol and replay to the 
 
 from __future__ import annotations
 
+from collections import deque
+
 from participants.base import Participant
 from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
@@ -63,8 +65,7 @@ def dry_replay(protocol: Protocol) -> None:
                 replay = ReplayParticipant(spec.keylogs[name], task=name, protocol_checksum=protocol.sha256)
                 policy = make_policy(task, **protocol.robot.get(name, {}))
                 for episode, seed in enumerate(protocol.episode_seeds(spec)):
-                    for _ in dialogue_steps(task, policy, replay, episode, seed):
-                        pass
+                    deque(dialogue_steps(task, policy, replay, episode, seed), maxlen=0)  # replaying is the check
                 replay.assert_consumed(protocol.episodes_per_task)
             except KeyLogError as err:
                 raise UserError(f"{err} (found by a dry replay of {spec.id}'s {name} log under "

@@ -12,17 +12,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from leapt.presets import PRESETS
 from study import names
 from study.errors import UserError
 from study.session.dialogue import session_episode_seed
 from study.session.protocol_checks import MAX_SEED, Checker, id_problem
 from study.session.protocol_people import ParticipantSpec, participant_groups
 from study.session.protocol_people import participants as participant_tables
-from study.session.protocol_robot import Condition, human_poses, robot_tables, study_tasks
+from study.session.protocol_robot import Condition, human_poses, robot_tables
 from study.session.protocol_robot import conditions as design_conditions
+from study.tasks import study_task_names
 
 METHODS = names.METHODS
-PRESETS = ("pilot", "paper")
 
 MAX_EPISODES = 1000
 MAX_PARTICLES = 1024
@@ -135,8 +136,8 @@ def _study_table(c: Checker, st: dict) -> tuple:
         raise c.fail("study.id", problem.split("; ")[0], problem.split("; ")[1])
     tasks = tuple(c.get(st, "tasks", "study", list))
     for t in tasks:
-        if t not in study_tasks():
-            raise c.fail("study.tasks", f"unknown task {t!r}", f"use tasks from {list(study_tasks())}")
+        if t not in study_task_names():
+            raise c.fail("study.tasks", f"unknown task {t!r}", f"use tasks from {list(study_task_names())}")
     if not tasks or len(set(tasks)) != len(tasks):
         raise c.fail("study.tasks", "must list at least one task, each once", "fix the list")
     methods = tuple(c.get(st, "methods", "study", list, required=False, default=list(METHODS)))

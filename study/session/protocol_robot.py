@@ -10,6 +10,7 @@ from typing import Any
 
 from study import names
 from study.session.protocol_checks import Checker, unique_id
+from study.session.query_policy import POLICIES
 from study.tasks import study_task_names, task_class
 
 METHODS = names.METHODS
@@ -29,7 +30,6 @@ class Condition:
         policy = opts.get("policy", "scripted")
         return f"{policy} ({opts.get('belief', 'bayes')})" if policy == "information_gain" else policy
 
-ROBOT_POLICIES = ("scripted", "information_gain")  # study.session.query_policy
 #: Options of every study task's [robot.<task>] table; a task adds its scripted policy's own
 #: parameters (`Task.policy_params`, checked by `Task.policy_param_problem`).
 GENERIC_POLICY_OPTIONS = ("policy", "query_cost", "belief")
@@ -37,18 +37,9 @@ INFORMATION_GAIN_ONLY = {"query_cost": "information_gain", "belief": "informatio
 MAX_QUERY_COST = 100.0  # nats
 
 
-def study_tasks() -> tuple[str, ...]:
-    """The registered study tasks (`study.tasks.study_task_names`)."""
-    return study_task_names()
-
-
-def _task(name: str):
-    return task_class(name)
-
-
 def robot_options(task: str) -> set[str]:
     """The keys a [robot.<task>] table may hold."""
-    return {*GENERIC_POLICY_OPTIONS, *_task(task).policy_params}
+    return {*GENERIC_POLICY_OPTIONS, *task_class(task).policy_params}
 
 
 def policy_only(task_params: set[str]) -> dict[str, str]:
@@ -57,18 +48,18 @@ def policy_only(task_params: set[str]) -> dict[str, str]:
 
 
 def _all_policy_params() -> set[str]:
-    return {k for t in study_tasks() for k in _task(t).policy_params}
+    return {k for t in study_task_names() for k in task_class(t).policy_params}
 
 
 def task_poses(task: str) -> tuple[str, ...]:
     """The named human poses of a study task (`Task.human_poses`)."""
-    return tuple(_task(task).human_poses)
+    return tuple(task_class(task).human_poses)
 
 
 def robot_tables(c: Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> dict[str, dict[str, Any]]:
     """The robot policy options per task (see study.tasks.make_policy), checked."""
     robot = c.get(raw, "robot", "", dict, required=False, default={})
-    c.no_unknown(robot, {*study_tasks(), "conditions"}, "robot")
+    c.no_unknown(robot, {*study_task_names(), "conditions"}, "robot")
     out: dict[str, dict[str, Any]] = {}
     for task, opts in robot.items():
         if task == "conditions":
@@ -91,7 +82,7 @@ def robot_tables(c: Checker, raw: dict, methods: tuple[str, ...] = METHODS) -> d
 def _check_task_params(c: Checker, opts: dict, where: str, tasks: tuple[str, ...]) -> None:
     """A task's own scripted-policy parameters in `opts`, checked by each task that takes them."""
     for task in tasks:
-        cls = _task(task)
+        cls = task_class(task)
         for key in cls.policy_params:
             if key in opts:
                 problem = cls.policy_param_problem(key, opts[key])
@@ -103,8 +94,8 @@ def _policy_options(c: Checker, opts: dict, where: str, methods: tuple[str, ...]
     """`policy`, `query_cost` and `belief` of one policy table. `single`: the table is the task's
     only policy, so an option of the other policy is an error (with [[robot.conditions]] the
     task table holds defaults for both kinds of condition)."""
-    if "policy" in opts and opts["policy"] not in ROBOT_POLICIES:
-        raise c.fail(f"{where}.policy", f"unknown policy {opts['policy']!r}", f"use one of {list(ROBOT_POLICIES)}")
+    if "policy" in opts and opts["policy"] not in POLICIES:
+        raise c.fail(f"{where}.policy", f"unknown policy {opts['policy']!r}", f"use one of {list(POLICIES)}")
     if "query_cost" in opts:
         v = opts["query_cost"]
         ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and 0 <= v <= MAX_QUERY_COST
@@ -146,10 +137,10 @@ def conditions(c: Checker, raw: dict, tasks: tuple[str, ...], methods: tuple[str
         cid = unique_id(c, item, where, seen, "condition")
         policy = c.get(item, "policy", where, str)
         _policy_options(c, item, where, methods, single=True)
-        _check_task_params(c, item, where, study_tasks())
+        _check_task_params(c, item, where, study_task_names())
         options = {}
         for task in tasks:
-            own = set(_task(task).policy_params)
+            own = set(task_class(task).policy_params)
             merged = {k: v for k, v in robot.get(task, {}).items() if policy_only(own).get(k) == policy}
             merged.update({k: v for k, v in item.items()
                            if k != "id" and (k in GENERIC_POLICY_OPTIONS or k in own)})
@@ -164,7 +155,7 @@ def human_poses(c: Checker, raw: dict, tasks: tuple[str, ...]) -> dict[str, tupl
     out = {}
     for task, poses in table.items():
         where = f"human_poses.{task}"
-        posed = sorted(t for t in study_tasks() if task_poses(t))
+        posed = sorted(t for t in study_task_names() if task_poses(t))
         if task not in posed:
             raise c.fail(where, "is not a task with named human poses", f"use one of {posed}")
         if task not in tasks:

@@ -46,17 +46,17 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
     gRPC URL of a Rerun viewer that every participant's recording is also streamed to."""
     protocol = load_protocol(protocol_path)
     out = Path(out) if out else Path("recordings") / protocol.study
-    check_out_folder(protocol, out, fresh)
+    old = check_out_folder(protocol, out, fresh)
     check_keylogs(protocol)
     dry_replay(protocol)
     with clean_stop(protocol, out):
-        return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream, executor, address)
+        return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream, executor, address, old)
 
 
 def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bool, seed: int | None,
                checkpoints: str | Path, stream: str | None, executor: str = "local",
-               address: str | None = None) -> Path:
-    bf16 = prepare(protocol, out, fresh, Path(checkpoints))
+               address: str | None = None, old: dict | None = None) -> Path:
+    bf16 = prepare(protocol, out, fresh, Path(checkpoints), old=old)
     # who is finished is decided here, before any worker starts: a rerun of a finished study
     # spawns nothing (each spawned worker costs seconds of imports before it can say "skipped")
     finished = [(out / "parts" / f"{s.id}.done").exists() for s in protocol.participants]
@@ -68,24 +68,10 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
     try:
         with tqdm(total=len(protocol.participants), initial=len(summaries),
                   desc=f"{protocol.study}: participants", unit="participant") as bar:
-            # (closed on errors too, so that a message starts on its own line)
-            if not job_list:
-                pass  # every participant finished earlier: no worker, no cluster
-            elif executor == "ray":
-                summaries += run_on_ray(protocol, out, jobs, job_list, str(checkpoints), address, bar)
-            elif jobs <= 1:
-                for job in job_list:
-                    summaries.append(run_guarded(job))
-                    bar.update(1)
-            else:
-                # spawn, not fork: each worker opens its own EGL context and torch state. A Pool, not
-                # an executor: on Ctrl-C, SIGTERM or an error, leaving the block terminates the workers.
-                with multiprocessing.get_context("spawn").Pool(processes=min(jobs, len(job_list)), initializer=worker_init) as pool:
-                    for summary in pool.imap(run_guarded, job_list):
-                        summaries.append(summary)
-                        bar.update(1)
-                    pool.close()
-                    pool.join()
+            # (closed on errors too, so that a message starts on its own line); with every
+            # participant finished earlier, job_list is empty: no worker, no cluster
+            if job_list:
+                summaries += _run_jobs(protocol, out, jobs, job_list, str(checkpoints), executor, address, bar)
     except UserError:  # one participant failed: the others' stopped workers left unfinished files
         remove_unfinished(protocol, out)
         raise
@@ -101,6 +87,28 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
         md, page = write_report(out)
         print(f"report: {md} and {page}")
     return out
+
+
+def _run_jobs(protocol: Protocol, out: Path, jobs: int, job_list: list[Job], checkpoints: str, executor: str,
+              address: str | None, bar: tqdm) -> list[dict]:
+    """Run the unfinished participants: on Ray, in this process (--jobs 1) or in a process pool."""
+    if executor == "ray":
+        return run_on_ray(protocol, out, jobs, job_list, checkpoints, address, bar)
+    summaries = []
+    if jobs <= 1:
+        for job in job_list:
+            summaries.append(run_guarded(job))
+            bar.update(1)
+        return summaries
+    # spawn, not fork: each worker opens its own EGL context and torch state. A Pool, not an
+    # executor: on Ctrl-C, SIGTERM or an error, leaving the block terminates the workers.
+    with multiprocessing.get_context("spawn").Pool(processes=min(jobs, len(job_list)), initializer=worker_init) as pool:
+        for summary in pool.imap(run_guarded, job_list):
+            summaries.append(summary)
+            bar.update(1)
+        pool.close()
+        pool.join()
+    return summaries
 
 
 def print_summary(protocol: Protocol, results: Path, summaries: list[dict], wall: float) -> None:

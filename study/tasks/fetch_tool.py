@@ -156,8 +156,7 @@ class FetchTool(Task):
     def honest_answer(self, query: str) -> str:
         if query == "none" or not self.human_seen:
             return "nothing"
-        tool = TOOLS[self.instruction]
-        return {"which": f"tool:{tool}", "type": f"type:{tool_type(tool)}", "colour": f"colour:{tool_colour(tool)}"}[query]
+        return self.honest_answer_for(TOOLS[self.instruction], query)
 
     def receive_answer(self, query: str, answer: str) -> None:
         if answer == "nothing":
@@ -283,8 +282,7 @@ class FetchTool(Task):
 
     @classmethod
     def honest_answer_for(cls, label: str, query: str) -> str:
-        colour, kind = label.split("_", 1)
-        return {"which": f"tool:{label}", "type": f"type:{kind}", "colour": f"colour:{colour}"}[query]
+        return {"which": f"tool:{label}", "type": f"type:{tool_type(label)}", "colour": f"colour:{tool_colour(label)}"}[query]
 
     @classmethod
     def decide(cls, classes: list[str], belief: np.ndarray, asking: bool, last: bool) -> str:

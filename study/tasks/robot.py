@@ -11,6 +11,7 @@ An answer describes the world *before* the action taken in the step the query wa
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Protocol
 
 NOTHING, CANNOT_SEE, NONE = "nothing", "cannot_see", "none"
@@ -20,12 +21,12 @@ class HasMessage(Protocol):
     message: str
 
 
-class RobotPolicy:
+class RobotPolicy(ABC):
     """A robot policy: ``reset()`` at each episode, then ``act(step) -> (robot_action, query)``."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - a policy without memory has nothing to forget
         """Forget the previous episode."""
 
-    def act(self, step: HasMessage) -> tuple[str, str]:  # pragma: no cover - interface
+    @abstractmethod
+    def act(self, step: HasMessage) -> tuple[str, str]:
         """The robot's action and query for the next step, given the step it just received."""
-        raise NotImplementedError
