@@ -11,6 +11,13 @@ with Baseline-D's single latent decoded, rendered and tracked N times, as before
 computed one copy for a deterministic model; timings here move 2x between runs, the ratio is the
 figure. The "copies" row is the step with the image conversions and activations as they were before
 they ran in place (the same values, more allocations).
+
+The "session" rows are the whole step of a study session (``study.session.participant.measure_step``:
+``observe`` with the human streams, the robot's and the simulated human's task-complete samples
+classified by the world classifier, the human's views), with autocast as a session decides it
+(``leapt.nets.native_bf16``); "session, before" is the same step with the decoders' input Linear
+and first transposed conv unfolded, their last layer a plain transposed convolution, and the classifier with its BatchNorms unfolded and Baseline-D's
+repeated sample classified N times, as before those changes (the same labels).
 """
 
 from __future__ import annotations
@@ -29,7 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.live import LiveBelief  # noqa: E402
 from leapt.models import METHODS  # noqa: E402
+from leapt.nets import native_bf16  # noqa: E402
 from leapt.train import build_module  # noqa: E402
+from study.errors import UserError  # noqa: E402
+from study.evaluation.classifiers import Classifier  # noqa: E402
 from study.tasks import model_config  # noqa: E402
 
 
@@ -64,6 +74,51 @@ def _copying_conversions():
     return undo
 
 
+def _before_session_changes():
+    """Patch in the session step as it was before the folded first and sub-pixel last decoder
+    layers and the folded classifier (the baseline of the "session, before" row). Returns an undo function."""
+    import leapt.nets as nets
+
+    saved = (nets.subpixel_transpose, nets.linear_then_transpose, Classifier.predict)
+
+    def predict(self, images, batch: int = 256):
+        from study.evaluation.classifiers import to_input
+
+        with torch.no_grad():
+            x = to_input(images)
+            return np.concatenate([self.model(x[i:i + batch]).argmax(1).numpy() for i in range(0, len(x), batch)])
+
+    def linear_then_transpose(z, linear, layer, c0, cache):
+        return layer(linear(z).reshape(-1, c0, 4, 4).contiguous(memory_format=torch.channels_last))
+
+    nets.subpixel_transpose = lambda x, layer, cache: layer(x)
+    nets.linear_then_transpose = linear_then_transpose
+    Classifier.predict = predict
+
+    def undo():
+        nets.subpixel_transpose, nets.linear_then_transpose, Classifier.predict = saved
+    return undo
+
+
+def session_step(live: LiveBelief, step: dict, clf) -> None:
+    """What a study session computes per method and step (study.session.participant.measure_step)."""
+    live.observe(step)
+    clf.predict(np.asarray(live.sample_world()["world_image"]))
+    clf.predict(np.asarray(live.predict_human_belief()["world_image"]))
+    live.predict_human_view(step["human_pose"], n=min(8, live.n))
+
+
+def world_classifier(task: str, models: Path):
+    """The task's world classifier from the models folder (None when there is none)."""
+    from study.models.store import load_classifier
+
+    try:
+        return load_classifier(task, "world", models)
+    except UserError as exc:  # the session rows are skipped, the others still run
+        print(f"(no world classifier in {models}: {exc}; the session rows are skipped)")
+        return None
+
+
 def load(task: str, method: str, models: Path, specs):
     from study.models import shipped
     from study.models.store import load_module
@@ -74,11 +129,49 @@ def load(task: str, method: str, models: Path, specs):
     return build_module(method, specs, model_config(task)).eval()
 
 
+MODES = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N", "PT bf16, copies", "session", "session, before")
+PATCHES = {"PT bf16, copies": _copying_conversions, "session, before": _before_session_changes}
+
+
+def time_mode(mode: str, models: dict, pt, ds, clf, args, per: dict, total: list) -> None:
+    """Run ``args.episodes`` episodes in ``mode``; append each method's and each step's seconds."""
+    undo = PATCHES[mode]() if mode in PATCHES else None
+    bf16 = "bf16" in mode or (mode.startswith("session") and native_bf16())
+    try:
+        for e in range(args.episodes):
+            lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe", bf16=bf16) for m in METHODS}
+            if mode == "PT bf16, D x N":  # the baseline: Baseline-D's one latent computed N times, as before
+                lives["baseline_d"].m = args.n
+                lives["baseline_d"].reset()
+            for t in range(ds.T):
+                step = {k: v[e, t] for k, v in ds.arrays.items()}
+                t_all = time.perf_counter()
+                for m, live in lives.items():
+                    t0 = time.perf_counter()
+                    if mode.startswith("session"):
+                        session_step(live, step, clf)
+                    else:
+                        live.observe(step)
+                        if mode != "observe":
+                            live.sample_world()
+                            live.predict_human_view(step["human_pose"])
+                    if t > 0:  # the first step of an episode has no history to run over
+                        per[m].append(time.perf_counter() - t0)
+                if t > 0:
+                    total.append(time.perf_counter() - t_all)
+    finally:
+        if undo is not None:
+            undo()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="fetch_tool")
     ap.add_argument("--n", type=int, default=32)
     ap.add_argument("--episodes", type=int, default=6)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="repeat the modes this many times, interleaved (shared-machine drift hits every mode alike)")
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES), help="which rows to time (default all)")
     ap.add_argument("--models", "--ckpt", dest="models", default="models/pilot",
                     help="models folder: shipped (default models/pilot) or a raw checkpoints/ folder")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the CPU has 2 cores, shared)")
@@ -88,43 +181,35 @@ def main() -> None:
     ckpt = Path(args.models)
     pt = load(args.task, "perspective", ckpt, ds.specs)
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
-    T = ds.T
-    results = {}
-    modes = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N", "PT bf16, copies")
-    for mode in modes:
-        undo = _copying_conversions() if mode == "PT bf16, copies" else None
-        per = {m: [] for m in METHODS}
-        total = []
-        for e in range(args.episodes):
-            lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe", bf16="bf16" in mode) for m in METHODS}
-            if mode == "PT bf16, D x N":  # the baseline: Baseline-D's one latent computed N times, as before
-                lives["baseline_d"].m = args.n
-                lives["baseline_d"].reset()
-            for t in range(T):
-                step = {k: v[e, t] for k, v in ds.arrays.items()}
-                t_all = time.perf_counter()
-                for m, live in lives.items():
-                    t0 = time.perf_counter()
-                    live.observe(step)
-                    if mode != "observe":
-                        live.sample_world()
-                        live.predict_human_view(step["human_pose"])
-                    per[m].append(time.perf_counter() - t0)
-                total.append(time.perf_counter() - t_all)
-        results[mode] = (per, total)
-        if undo is not None:
-            undo()
-    print(f"data {src}, N={args.n} particles, {args.episodes} episodes x T{T}, {args.threads} thread(s); median ms per step")
+    clf = world_classifier(args.task, ckpt)
+    modes = [m for m in args.modes if clf is not None or not m.startswith("session")]
+    results = {mode: ({m: [] for m in METHODS}, []) for mode in modes}
+    for _ in range(args.rounds):
+        for mode in modes:
+            time_mode(mode, models, pt, ds, clf, args, *results[mode])
+    print(f"data {src}, N={args.n} particles, {args.rounds} x {args.episodes} episodes x T{ds.T}, "
+          f"{args.threads} thread(s); median ms per step (steps 1.. of each episode)")
     print(f"{'mode':16s} " + " ".join(f"{m:>18s}" for m in METHODS) + f" {'all four':>10s} {'p90 all':>8s}")
     for mode, (per, total) in results.items():
-        row = " ".join(f"{1000 * np.median(per[m][1:]):18.1f}" for m in METHODS)
-        print(f"{mode:16s} {row} {1000 * np.median(total[1:]):10.1f} {1000 * np.percentile(total[1:], 90):8.1f}")
-    new, old = np.median(results["observe+PT bf16"][1][1:]), np.median(results["PT bf16, D x N"][1][1:])
-    print(f"ratio, the session step (observe+PT bf16) / the same with Baseline-D computed N times, "
-          f"same run: {new / old:.2f} (target <= 50 ms on a quiet machine)")
-    copies = np.median(results["PT bf16, copies"][1][1:])
-    print(f"ratio, the session step / the same with copying image conversions and SiLU (before the "
-          f"in-place ones), same run: {new / copies:.2f}")
+        row = " ".join(f"{1000 * np.median(per[m]):18.1f}" for m in METHODS)
+        print(f"{mode:16s} {row} {1000 * np.median(total):10.1f} {1000 * np.percentile(total, 90):8.1f}")
+    print_ratios({mode: np.median(total) for mode, (_, total) in results.items()})
+
+
+def print_ratios(median: dict[str, float]) -> None:
+    """Each row against its baseline measured in the same run (the figures this bench reports)."""
+    if {"observe+PT bf16", "PT bf16, D x N"} <= median.keys():
+        print(f"ratio, the PT step (observe+PT bf16) / the same with Baseline-D computed N times, same run: "
+              f"{median['observe+PT bf16'] / median['PT bf16, D x N']:.2f}")
+    if {"observe+PT bf16", "PT bf16, copies"} <= median.keys():
+        print(f"ratio, the PT step / the same with copying image conversions and SiLU (before the "
+              f"in-place ones), same run: {median['observe+PT bf16'] / median['PT bf16, copies']:.2f}")
+    if {"session", "session, before"} <= median.keys():
+        print(f"ratio, the whole session step (autocast {'on' if native_bf16() else 'off'}: "
+              f"{'native' if native_bf16() else 'no native'} bf16 here) / the same before the folded and "
+              f"sub-pixel decoder layers and the folded classifier, same run: "
+              f"{median['session'] / median['session, before']:.2f} (SPEC §8: the session step <= 50 ms "
+              f"on a quiet machine with native bf16)")
 
 
 if __name__ == "__main__":

@@ -104,13 +104,93 @@ class ConvDecoder(nn.Module):
             if i < len(outs) - 1:
                 mods.append(nn.SiLU())
         self.convs = nn.Sequential(*mods)
+        self._inference_cache: dict = {}  # rearranged weights of the inference path
 
     def forward(self, z: Tensor) -> Tensor:
         """``[..., in_dim]`` -> centred image ``[..., C, H, W]`` (float)."""
         lead = z.shape[:-1]
-        x = self.inp(z.reshape(-1, z.shape[-1])).reshape(-1, self.c0, 4, 4)
-        x = run_stack(self.convs, x.contiguous(memory_format=torch.channels_last))
+        z = z.reshape(-1, z.shape[-1])
+        if torch.is_grad_enabled() or len(self.convs) < 3:
+            x = self.inp(z).reshape(-1, self.c0, 4, 4).contiguous(memory_format=torch.channels_last)
+            x = run_stack(self.convs, x)
+        else:
+            # inference, the same function in fewer operations: the input Linear and the first
+            # transposed conv (nothing between them) as one Linear, the last layer (a few output
+            # channels, the slowest of the stack on this CPU) as a sub-pixel convolution
+            x = linear_then_transpose(z, self.inp, self.convs[0], self.c0, self._inference_cache)
+            x = run_stack(self.convs[1:-1], x)
+            x = subpixel_transpose(x, self.convs[-1], self._inference_cache)
         return x.reshape(*lead, *x.shape[1:])
+
+
+def subpixel_weight(w: Tensor) -> Tensor:
+    """A k4-s2-p1 ``ConvTranspose2d`` weight ``[Cin, Cout, 4, 4]`` as the weight ``[4*Cout, Cin, 3, 3]``
+    of a stride-1, padding-1 convolution that computes the four output parities side by side,
+    channel ``(2a + b) * Cout + c`` holding output pixel ``(2m + a, 2n + b)`` of channel c.
+
+    That pixel reads input rows ``m + dy - 1`` through kernel row ``ky = 3 - 2 dy + a`` (only
+    ``0 <= ky < 4`` exist), and the same for columns; the 3x3 window holds the four taps each
+    parity uses and zeros elsewhere."""
+    cin, cout = w.shape[:2]
+    k = w.new_zeros(2, 2, cout, cin, 3, 3)
+    for a in range(2):
+        for dy in range(3):
+            ky = 3 - 2 * dy + a
+            if not 0 <= ky < 4:
+                continue
+            for b in range(2):
+                for dx in range(3):
+                    kx = 3 - 2 * dx + b
+                    if 0 <= kx < 4:
+                        k[a, b, :, :, dy, dx] = w[:, :, ky, kx].t()
+    return k.reshape(4 * cout, cin, 3, 3)
+
+
+def interleave_parities(y: Tensor) -> Tensor:
+    """``[N, 4C, H, W]`` parities (channel ``(2a + b) * C + c``) to the image ``[N, C, 2H, 2W]``,
+    channels_last. In channels_last memory this moves runs of 2C values (pixel_shuffle on the
+    other channel order took 3x as long here)."""
+    n, c4, h, w = y.shape
+    c = c4 // 4
+    hwc = y.permute(0, 2, 3, 1).reshape(n, h, w, 2, 2 * c).permute(0, 1, 3, 2, 4).reshape(n, 2 * h, 2 * w, c)
+    return hwc.permute(0, 3, 1, 2)
+
+
+def _version_key(*modules: nn.Module) -> tuple:
+    """Changes whenever a parameter of ``modules`` is replaced or modified in place."""
+    return tuple((p.data_ptr(), p._version) for m in modules for p in m.parameters())
+
+
+def subpixel_transpose(x: Tensor, layer: nn.ConvTranspose2d, cache: dict) -> Tensor:
+    """``layer(x)`` for a k4-s2-p1 transposed conv, computed as a 3x3 conv of its four output
+    parities, then interleaved (the same values to float rounding; faster for a layer with few
+    output channels on this CPU). ``cache`` keeps the rearranged weight until the layer's
+    parameters change."""
+    key = _version_key(layer)
+    if cache.get("subpixel_key") != key:
+        b = layer.bias
+        cache["subpixel_key"] = key
+        cache["subpixel"] = (subpixel_weight(layer.weight.detach()), None if b is None else b.detach().repeat(4))
+    weight, bias = cache["subpixel"]
+    return interleave_parities(F.conv2d(x, weight, bias, 1, 1))
+
+
+def linear_then_transpose(z: Tensor, linear: nn.Linear, layer: nn.ConvTranspose2d, c0: int, cache: dict) -> Tensor:
+    """``layer(linear(z).reshape(-1, c0, 4, 4))`` as one Linear (both are linear maps), returned
+    channels_last ``[N, C, 8, 8]``. The folded weight is the transposed conv applied to the
+    Linear's columns; ``cache`` keeps it until either module's parameters change."""
+    key = _version_key(linear, layer)
+    if cache.get("fold_key") != key:
+        w = linear.weight.detach().t().reshape(-1, c0, 4, 4)  # one 4x4 map per input dimension
+        bias = linear.bias.detach().reshape(1, c0, 4, 4)
+        cols = F.conv_transpose2d(w, layer.weight.detach(), None, 2, 1)  # [in, C, 8, 8]
+        b = F.conv_transpose2d(bias, layer.weight.detach(), layer.bias.detach(), 2, 1)[0]
+        # rows in (y, x, channel) order: the output is a channels_last image without a copy
+        cache["fold_key"] = key
+        cache["fold"] = (cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).contiguous(), b.permute(1, 2, 0).reshape(-1).contiguous())
+    weight, bias = cache["fold"]
+    c, hw = layer.out_channels, 8
+    return F.linear(z, weight, bias).reshape(-1, hw, hw, c).permute(0, 3, 1, 2)
 
 
 def image_target(img: Tensor) -> Tensor:

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from leapt.train import content_checksum, load_error
 from study.outputs import atomic_write
@@ -90,6 +91,19 @@ class SmallCNN(nn.Module):
         return self.head(self.features(x))
 
 
+def folded_features(model: SmallCNN) -> nn.Sequential:
+    """``model.features`` for inference: each BatchNorm folded into its convolution (eval-mode
+    statistics; the same logits to float rounding) and the ReLUs in place."""
+    layers, out = list(model.features), []
+    for i, layer in enumerate(layers):
+        if isinstance(layer, nn.BatchNorm2d):
+            continue
+        if isinstance(layer, nn.Conv2d) and i + 1 < len(layers) and isinstance(layers[i + 1], nn.BatchNorm2d):
+            layer = fuse_conv_bn_eval(layer.eval(), layers[i + 1].eval())
+        out.append(nn.ReLU(inplace=True) if isinstance(layer, nn.ReLU) else layer)
+    return nn.Sequential(*out).eval()
+
+
 def to_input(images: np.ndarray | torch.Tensor) -> torch.Tensor:
     """uint8 (N, H, W, 3) or float in [0, 1] → float (N, 3, H, W) centred on 0."""
     x = torch.as_tensor(np.asarray(images)) if not isinstance(images, torch.Tensor) else images
@@ -114,15 +128,31 @@ class Classifier:
     n_train: int
     n_test: int
     seed: int
+    _folded: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @torch.no_grad()
     def predict(self, images: np.ndarray | torch.Tensor, batch: int = 256) -> np.ndarray:
-        """Class indices for images (N, 64, 64, 3) uint8, or float in [0, 1] as decoders emit."""
+        """Class indices for images (N, 64, 64, 3) uint8, or float in [0, 1] as decoders emit.
+
+        A batch that repeats one image (stride 0, as a deterministic model's N samples are) is
+        classified once."""
         self.model.eval()
-        x = to_input(images)
+        raw = torch.as_tensor(np.asarray(images)) if not isinstance(images, torch.Tensor) else images
+        if raw.ndim == 4 and len(raw) > 1 and raw.stride(0) == 0:
+            return np.repeat(self.predict(raw[:1], batch), len(raw))
+        x = to_input(raw)
         if len(x) == 0:
             return np.zeros(0, dtype=np.int64)
-        return np.concatenate([self.model(x[i:i + batch]).argmax(1).numpy() for i in range(0, len(x), batch)])
+        features = self._inference_features()
+        return np.concatenate([self.model.head(features(x[i:i + batch])).argmax(1).numpy()
+                               for i in range(0, len(x), batch)])
+
+    def _inference_features(self) -> nn.Sequential:
+        """The folded feature stack, rebuilt when the model's parameters or statistics change."""
+        key = tuple((t.data_ptr(), t._version) for t in self.model.state_dict().values())
+        if self._folded is None or self._folded[0] != key:
+            self._folded = (key, folded_features(self.model))
+        return self._folded[1]
 
     def save(self, path: str | Path) -> Path:
         """Write the checkpoint (weights, class names, accuracy, SHA-256 of the weights)."""
