@@ -183,8 +183,9 @@ def linear_then_transpose(z: Tensor, linear: nn.Linear, layer: nn.ConvTranspose2
     if cache.get("fold_key") != key:
         w = linear.weight.detach().t().reshape(-1, c0, 4, 4)  # one 4x4 map per input dimension
         bias = linear.bias.detach().reshape(1, c0, 4, 4)
-        cols = F.conv_transpose2d(w, layer.weight.detach(), None, 2, 1)  # [in, C, 8, 8]
-        b = F.conv_transpose2d(bias, layer.weight.detach(), layer.bias.detach(), 2, 1)[0]
+        with torch.autocast("cpu", enabled=False):  # the folded weight in the parameters' precision
+            cols = F.conv_transpose2d(w, layer.weight.detach(), None, 2, 1)  # [in, C, 8, 8]
+            b = F.conv_transpose2d(bias, layer.weight.detach(), layer.bias.detach(), 2, 1)[0]
         # rows in (y, x, channel) order: the output is a channels_last image without a copy
         cache["fold_key"] = key
         cache["fold"] = (cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).contiguous(), b.permute(1, 2, 0).reshape(-1).contiguous())

@@ -38,6 +38,13 @@ def test_linear_then_transpose_is_the_two_layers_folded():
         linear.bias.add_(0.5)  # in place: the fold must be rebuilt
         torch.testing.assert_close(linear_then_transpose(z, linear, layer, 6, cache),
                                    layer(linear(z).reshape(-1, 6, 4, 4)), atol=1e-5, rtol=1e-5)
+        # a fold first built under bf16 autocast still holds the fp32 weight
+        fresh = {}
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            linear_then_transpose(z, linear, layer, 6, fresh)
+        assert fresh["fold"][0].dtype == torch.float32
+        torch.testing.assert_close(linear_then_transpose(z, linear, layer, 6, fresh),
+                                   layer(linear(z).reshape(-1, 6, 4, 4)), atol=1e-5, rtol=1e-5)
 
 
 def test_subpixel_weight_puts_every_tap_once():
