@@ -38,10 +38,14 @@ def test_ctrl_c_during_close_still_frees_the_gl_context():
         real_free()
 
     gl.free = interrupted_free
+    # Python's own Ctrl-C handler, whatever this process inherited (a shell that starts a job in
+    # the background without job control makes it ignore SIGINT, and Python keeps that)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             renderer.close()
     finally:
+        signal.signal(signal.SIGINT, previous)
         del gl.free  # the finalizer calls free() again
     assert gl._context is None and renderer._gl is None
     renderer.close()  # a second close is a no-op
