@@ -181,14 +181,17 @@ def linear_then_transpose(z: Tensor, linear: nn.Linear, layer: nn.ConvTranspose2
     Linear's columns; ``cache`` keeps it until either module's parameters change."""
     key = _version_key(linear, layer)
     if cache.get("fold_key") != key:
-        w = linear.weight.detach().t().reshape(-1, c0, 4, 4)  # one 4x4 map per input dimension
-        bias = linear.bias.detach().reshape(1, c0, 4, 4)
-        with torch.autocast("cpu", enabled=False):  # the folded weight in the parameters' precision
-            cols = F.conv_transpose2d(w, layer.weight.detach(), None, 2, 1)  # [in, C, 8, 8]
-            b = F.conv_transpose2d(bias, layer.weight.detach(), layer.bias.detach(), 2, 1)[0]
+        # in float64, which autocast leaves alone: an fp32 fold however it is first called
+        w = linear.weight.detach().double().t().reshape(-1, c0, 4, 4)  # one 4x4 map per input dimension
+        bias = linear.bias.detach().double().reshape(1, c0, 4, 4)
+        kernel = layer.weight.detach().double()
+        cols = F.conv_transpose2d(w, kernel, None, 2, 1)  # [in, C, 8, 8]
+        b = F.conv_transpose2d(bias, kernel, layer.bias.detach().double(), 2, 1)[0]
         # rows in (y, x, channel) order: the output is a channels_last image without a copy
+        dtype = linear.weight.dtype
         cache["fold_key"] = key
-        cache["fold"] = (cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).contiguous(), b.permute(1, 2, 0).reshape(-1).contiguous())
+        cache["fold"] = (cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).to(dtype).contiguous(),
+                         b.permute(1, 2, 0).reshape(-1).to(dtype).contiguous())
     weight, bias = cache["fold"]
     c, hw = layer.out_channels, 8
     return F.linear(z, weight, bias).reshape(-1, hw, hw, c).permute(0, 3, 1, 2)
