@@ -8,6 +8,11 @@ TASKS := fetch_tool table_assembly false_belief
 # `make models` retrains from scratch; `make models TRAIN_FLAGS=` resumes interrupted runs instead.
 TRAIN_FLAGS ?= --no-resume
 export MUJOCO_GL ?= egl
+# Python writes its bytecode caches as it does by default, also where the environment says not to
+# (PYTHONDONTWRITEBYTECODE=1 here): the installs compile nothing up front, so without the caches
+# every process compiled every module it imported, on every run (a session worker's imports took
+# 13 s instead of 4 s).
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test lint previews models
 
