@@ -156,9 +156,11 @@ def interleave_parities(y: Tensor) -> Tensor:
     return hwc.permute(0, 3, 1, 2)
 
 
-def _version_key(*modules: nn.Module) -> tuple:
-    """Changes whenever a parameter of ``modules`` is replaced or modified in place."""
-    return tuple((p.data_ptr(), p._version) for m in modules for p in m.parameters())
+def version_key(*modules: nn.Module) -> tuple:
+    """Changes whenever a parameter or buffer of ``modules`` is replaced or modified in place (an
+    optimizer step, ``load_state_dict``, BatchNorm statistics): the key of a cache of weights
+    derived from them."""
+    return tuple((t.data_ptr(), t._version) for m in modules for t in (*m.parameters(), *m.buffers()))
 
 
 def subpixel_transpose(x: Tensor, layer: nn.ConvTranspose2d, cache: dict) -> Tensor:
@@ -166,12 +168,11 @@ def subpixel_transpose(x: Tensor, layer: nn.ConvTranspose2d, cache: dict) -> Ten
     parities, then interleaved (the same values to float rounding; faster for a layer with few
     output channels on this CPU). ``cache`` keeps the rearranged weight until the layer's
     parameters change."""
-    key = _version_key(layer)
-    if cache.get("subpixel_key") != key:
+    key = version_key(layer)
+    if cache.get("subpixel", (None,))[0] != key:
         b = layer.bias
-        cache["subpixel_key"] = key
-        cache["subpixel"] = (subpixel_weight(layer.weight.detach()), None if b is None else b.detach().repeat(4))
-    weight, bias = cache["subpixel"]
+        cache["subpixel"] = (key, subpixel_weight(layer.weight.detach()), None if b is None else b.detach().repeat(4))
+    _, weight, bias = cache["subpixel"]
     return interleave_parities(F.conv2d(x, weight, bias, 1, 1))
 
 
@@ -179,8 +180,8 @@ def linear_then_transpose(z: Tensor, linear: nn.Linear, layer: nn.ConvTranspose2
     """``layer(linear(z).reshape(-1, c0, 4, 4))`` as one Linear (both are linear maps), returned
     channels_last ``[N, C, 8, 8]``. The folded weight is the transposed conv applied to the
     Linear's columns; ``cache`` keeps it until either module's parameters change."""
-    key = _version_key(linear, layer)
-    if cache.get("fold_key") != key:
+    key = version_key(linear, layer)
+    if cache.get("fold", (None,))[0] != key:
         # in float64, which autocast leaves alone: an fp32 fold however it is first called
         w = linear.weight.detach().double().t().reshape(-1, c0, 4, 4)  # one 4x4 map per input dimension
         bias = linear.bias.detach().double().reshape(1, c0, 4, 4)
@@ -189,10 +190,9 @@ def linear_then_transpose(z: Tensor, linear: nn.Linear, layer: nn.ConvTranspose2
         b = F.conv_transpose2d(bias, kernel, layer.bias.detach().double(), 2, 1)[0]
         # rows in (y, x, channel) order: the output is a channels_last image without a copy
         dtype = linear.weight.dtype
-        cache["fold_key"] = key
-        cache["fold"] = (cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).to(dtype).contiguous(),
+        cache["fold"] = (key, cols.permute(2, 3, 1, 0).reshape(-1, w.shape[0]).to(dtype).contiguous(),
                          b.permute(1, 2, 0).reshape(-1).to(dtype).contiguous())
-    weight, bias = cache["fold"]
+    _, weight, bias = cache["fold"]
     c, hw = layer.out_channels, 8
     return F.linear(z, weight, bias).reshape(-1, hw, hw, c).permute(0, 3, 1, 2)
 

@@ -42,7 +42,7 @@ def test_linear_then_transpose_is_the_two_layers_folded():
         fresh = {}
         with torch.autocast("cpu", dtype=torch.bfloat16):
             linear_then_transpose(z, linear, layer, 6, fresh)
-        assert fresh["fold"][0].dtype == torch.float32
+        assert fresh["fold"][1].dtype == torch.float32
         torch.testing.assert_close(linear_then_transpose(z, linear, layer, 6, fresh),
                                    layer(linear(z).reshape(-1, 6, 4, 4)), atol=1e-5, rtol=1e-5)
 

@@ -39,15 +39,10 @@ def pip_config() -> list[tuple[str, str]]:
 
 def pip_settings(config: list[tuple[str, str]]) -> list[str]:
     """uv options for the index, find-links and constraint settings in pip's configuration."""
-    options: list[str] = []
-    for name, value in config:
-        if name not in PIP_TO_UV:
-            continue
-        for item in shlex.split(value):
-            pair = [PIP_TO_UV[name], item]
-            if not any(options[i:i + 2] == pair for i in range(0, len(options), 2)):
-                options += pair
-    return options
+    # a setting pip reads from a file and from PIP_* appears twice: pass it once
+    pairs = dict.fromkeys((PIP_TO_UV[name], item) for name, value in config if name in PIP_TO_UV
+                          for item in shlex.split(value))
+    return [part for pair in pairs for part in pair]
 
 
 def run(cmd: list[str], env: dict[str, str] | None = None) -> bool:

@@ -25,6 +25,7 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from leapt.nets import version_key
 from leapt.train import content_checksum, load_error
 from study.outputs import atomic_write
 from study.tasks import Task, make_task, task_class, task_names
@@ -104,9 +105,14 @@ def folded_features(model: SmallCNN) -> nn.Sequential:
     return nn.Sequential(*out).eval()
 
 
+def as_tensor(images: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """Images as a tensor (an array's strides kept, a stride-0 batch included)."""
+    return images if isinstance(images, torch.Tensor) else torch.as_tensor(np.asarray(images))
+
+
 def to_input(images: np.ndarray | torch.Tensor) -> torch.Tensor:
     """uint8 (N, H, W, 3) or float in [0, 1] → float (N, 3, H, W) centred on 0."""
-    x = torch.as_tensor(np.asarray(images)) if not isinstance(images, torch.Tensor) else images
+    x = as_tensor(images)
     if x.dtype == torch.uint8:
         x = x.float() / 255.0
     if x.ndim == 3:
@@ -137,7 +143,7 @@ class Classifier:
         A batch that repeats one image (stride 0, as a deterministic model's N samples are) is
         classified once."""
         self.model.eval()
-        raw = torch.as_tensor(np.asarray(images)) if not isinstance(images, torch.Tensor) else images
+        raw = as_tensor(images)
         if raw.ndim == 4 and len(raw) > 1 and raw.stride(0) == 0:
             return np.repeat(self.predict(raw[:1], batch), len(raw))
         x = to_input(raw)
@@ -149,7 +155,7 @@ class Classifier:
 
     def _inference_features(self) -> nn.Sequential:
         """The folded feature stack, rebuilt when the model's parameters or statistics change."""
-        key = tuple((t.data_ptr(), t._version) for t in self.model.state_dict().values())
+        key = version_key(self.model)
         if self._folded is None or self._folded[0] != key:
             self._folded = (key, folded_features(self.model))
         return self._folded[1]

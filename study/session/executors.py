@@ -254,6 +254,8 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
             # "local": always a new cluster, never one that `ray start` left on this machine
             ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=cpus, **common)
         else:
+            # node_ip is 127.0.0.1 for every cluster on this machine (driver_address); only a
+            # cluster elsewhere gets the address the user names for this machine on its network
             ray.init(address=address, _node_ip_address=node_ip, **common)
     except (ConnectionError, RuntimeError, ValueError) as err:
         where = "a local Ray cluster" if address is None else f"the Ray cluster at --address {address}"
