@@ -5,7 +5,9 @@
 Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
 human inference) plus ``sample_world`` and ``predict_human_view``. The shipped models (or
-``--models DIR``, also a raw checkpoints/ folder) are used when present (the latency does not depend on the weights). One thread; the PT mode is timed in
+``--models DIR``, also a raw checkpoints/ folder) are used when present (the latency does not depend on the weights).
+The steps come from data/<task> when it was collected, else ``--episodes`` episodes are simulated
+(a fresh clone has no data/). One thread; the PT mode is timed in
 fp32 and with bf16 autocast. The last row is the baseline measured in the same run: the bf16 step
 with Baseline-D's single latent decoded, rendered and tracked N times, as before `LiveBelief`
 computed one copy for a deterministic model; timings here move 2x between runs, the ratio is the
@@ -31,7 +33,6 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from leapt.dataset_io import load_dataset  # noqa: E402
 from leapt.live import LiveBelief  # noqa: E402
@@ -43,13 +44,19 @@ from study.evaluation.classifiers import Classifier  # noqa: E402
 from study.tasks import model_config  # noqa: E402
 
 
-def dataset(task: str):
+def dataset(task: str, episodes: int):
+    """data/<task> when collected; otherwise ``episodes`` episodes freshly simulated (a fresh clone
+    has no data/, and the shipped models need the task's own inputs, d_chi's scene among them)."""
     path = Path("data") / task
     if path.exists():
         return load_dataset(path), str(path)
-    from synthetic import make_dataset
+    from study.collect import collect_arrays
 
-    return make_dataset(episodes=8, T=5, seed=0), "synthetic"
+    return collect_arrays(task, episodes, seed=BENCH_SEED, progress=False), f"{episodes} simulated episodes"
+
+
+#: The collection seed of the episodes simulated when there is no data/<task> (not a training seed).
+BENCH_SEED = 99
 
 
 def _copying_conversions():
@@ -177,7 +184,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the CPU has 2 cores, shared)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    ds, src = dataset(args.task)
+    ds, src = dataset(args.task, args.episodes)
+    args.episodes = min(args.episodes, len(next(iter(ds.arrays.values()))))
     ckpt = Path(args.models)
     pt = load(args.task, "perspective", ckpt, ds.specs)
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
