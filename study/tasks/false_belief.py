@@ -57,9 +57,12 @@ class FalseBelief(Task):
     display_name = "False-Belief"
     colour = (227, 26, 28)
     T = 5
-    presets = {  # paper: 30 episodes x T5, 100 epochs; pilot: 1,350 steps
+    # paper: 30 episodes x T5, 100 epochs; pilot: 2,760 steps for the world models (at 1,380 the
+    # transition at the robot's swap kept ~7 % of the particles off their box, so their human
+    # streams were scored against another world: per-stream accuracy 0.93 switched; docs/RESULTS.md)
+    presets = {
         "paper": TrainPreset("paper", 30, 5, epochs=100, pt_epochs=100, lr=3e-4, ckpt_every=10),
-        "pilot": TrainPreset("pilot", 400, 5, epochs=60, pt_epochs=60, lr=6e-4, ckpt_every=5),
+        "pilot": TrainPreset("pilot", 400, 5, epochs=120, pt_epochs=60, lr=6e-4, ckpt_every=5),
     }
     # The robot's own swap moves the hidden state and a particle must follow it, so the h prior
     # keeps h_{t-1} (with dropout).
