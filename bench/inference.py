@@ -185,7 +185,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ds, src = dataset(args.task, args.episodes)
-    args.episodes = min(args.episodes, len(next(iter(ds.arrays.values()))))
+    args.episodes = min(args.episodes, ds.episodes)  # a collected data/ may hold fewer
     ckpt = Path(args.models)
     pt = load(args.task, "perspective", ckpt, ds.specs)
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
