@@ -273,6 +273,28 @@ def test_a_raw_training_folder_is_accepted_and_checked_the_same_way(env, monkeyp
         load_task_models(TASK, ["leapt_gru"], _specs(), env["ckpt"], preset="pilot")
 
 
+def test_evaluate_takes_world_models_from_another_folder(env, tmp_path):
+    """`evaluate --world-models DIR`: the methods from DIR (here a raw folder with no d_chi and no
+    classifiers, like one training seed's), d_chi and the classifiers from --models."""
+    from study.evaluation.run import EvalConfig, evaluate
+
+    worlds = tmp_path / "seed" / TASK
+    worlds.mkdir(parents=True)
+    shutil.copy(env["ckpt"] / TASK / "leapt_gru.pt", worlds)
+    cfg = EvalConfig(tasks=(TASK,), methods=("leapt_gru",), episodes=1, particles=4, out=tmp_path / "out",
+                     checkpoints=env["models"], world_models=worlds.parent, progress=False)
+    meta = evaluate(cfg)["meta"]
+    sums = meta["checkpoints_loaded"][TASK]["sha256"]
+    raw = torch.load(worlds / "leapt_gru.pt", weights_only=True)["content_checksum"]
+    assert sums["leapt_gru"] == raw  # the raw fp32 weights, not the shipped bf16 ones
+    assert sums["leapt_gru"] != json.loads(shipped.sidecar_path(env["models"], TASK, "leapt_gru").read_text())["weights"]["content_checksum"]
+    assert sums["perspective"] == json.loads(shipped.sidecar_path(env["models"], TASK, "perspective").read_text())["weights"]["content_checksum"]
+    assert meta["world_models"] == str(worlds.parent)
+    assert main(["evaluate", "--task", TASK, "--methods", "baseline_d", "--episodes", "1", "--no-progress",
+                 "--models", str(env["models"]), "--world-models", str(worlds.parent),
+                 "--out", str(tmp_path / "o2")]) == 2  # baseline_d is not in DIR: one sentence, not a traceback
+
+
 def test_export_refuses_unfinished_or_missing_checkpoints(env, tmp_path):
     src = tmp_path / "checkpoints"
     shutil.copytree(env["ckpt"], src)

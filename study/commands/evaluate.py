@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--models", "--checkpoints", dest="models", default="models/pilot", metavar="DIR",
                    help="trained models and classifiers: a shipped folder (default models/pilot) or a raw "
                    "training folder such as checkpoints")
+    p.add_argument("--world-models", default=None, metavar="DIR",
+                   help="take the methods' world models from DIR instead (either format, e.g. one training "
+                   "seed's checkpoints/seeds/s1); d_chi and the classifiers still come from --models")
     p.add_argument("--human-inputs", choices=["task", "dialogue", "silent", "shared"], default="task",
                    help="what the belief-PT human streams are fed besides the rendered views: the task's rule "
                    "(default: e.g. no robot action seen while away, and the dialogue where the task's "
@@ -87,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvalConfig(tasks=tasks, methods=tuple(args.methods), episodes=args.episodes, particles=args.particles,
                      seed=args.seed, out=Path(args.out), figures=Path(args.figures) if args.figures else None,
                      checkpoints=Path(args.models), progress=not args.no_progress,
-                     human_inputs=args.human_inputs)
+                     human_inputs=args.human_inputs,
+                     world_models=Path(args.world_models) if args.world_models else None)
     res = evaluate(cfg)
     print(res["summary"].split("## Per step")[0])
     print(f"results: {res['csv']}\nfigures: " + ", ".join(str(p) for p in res["figures"]))

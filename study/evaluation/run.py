@@ -21,7 +21,7 @@ from study.evaluation.episode import INSTRUMENT, LIMIT, ClassifierLike, MethodLi
 from study.evaluation.figures import write_figures
 from study.evaluation.plans import episode_plan
 from study.evaluation.targets import targets_markdown
-from study.models.store import load_classifier, load_task_models
+from study.models.store import check_folder, load_classifier, load_module, load_task_models
 from study.tasks import TASK_NAMES, make_task
 
 METHODS = names.METHODS
@@ -44,6 +44,9 @@ class EvalConfig:
     out: Path = Path("results/evaluate")
     figures: Path | None = None  # where results_*.png go (default: out)
     checkpoints: Path = Path("models/pilot")  # models folder: shipped format or a raw checkpoints/ folder
+    #: where the methods' world models come from when not `checkpoints` (e.g. one training seed's
+    #: raw folder); d_chi and the classifiers always come from `checkpoints`
+    world_models: Path | None = None
     figure_task: str = "fetch_tool"  # the task of the paper's PCA figure and qualitative sample sheet
     sheet_episode: int = 2  # its episode on the sheet (Fetch-Tool's instruction 2: brown table)
     progress: bool = True
@@ -59,7 +62,16 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
     def make(task_name: str, task: Any) -> dict[str, MethodLike]:
 
         times = checkpoint_times(EvalConfig(tasks=(task_name,), checkpoints=cfg.checkpoints))[task_name]
-        models = load_task_models(task_name, list(cfg.methods), task.modality_specs(), cfg.checkpoints)
+        specs = task.modality_specs()
+        if cfg.world_models is None:
+            models = load_task_models(task_name, list(cfg.methods), specs, cfg.checkpoints)
+        else:
+            models = load_task_models(task_name, [], specs, cfg.checkpoints)  # d_chi only
+            check_folder(cfg.world_models)
+            for m in cfg.methods:
+                models.models[m], models.checksums[m] = load_module(task_name, m, specs, cfg.world_models)
+            times.update({f"world_models/{k}": v for k, v in checkpoint_times(
+                EvalConfig(tasks=(task_name,), checkpoints=cfg.world_models))[task_name].items()})
         make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
         return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles,
                               resample_streams=task.static_hidden_state) for m in cfg.methods}
@@ -141,7 +153,9 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     meta = {"tasks": list(cfg.tasks), "methods": list(cfg.methods), "episodes": cfg.episodes,
             "human_inputs": cfg.human_inputs,
             "particles": cfg.particles, "seed": cfg.seed, "eps": metrics.EPS,
-            "checkpoints": str(cfg.checkpoints), "checkpoints_loaded": getattr(method_factory, "loaded", {}),
+            "checkpoints": str(cfg.checkpoints),
+            "world_models": str(cfg.world_models) if cfg.world_models is not None else None,
+            "checkpoints_loaded": getattr(method_factory, "loaded", {}),
             "seconds_per_episode": {t: {m: float(np.mean(v)) for m, v in d.items()} for t, d in seconds.items()},
             "figures": [str(p) for p in written]}
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
