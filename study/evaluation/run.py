@@ -71,7 +71,8 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
             for m in cfg.methods:
                 models.models[m], models.checksums[m] = load_module(task_name, m, specs, cfg.world_models)
             times.update({f"world_models/{k}": v for k, v in checkpoint_times(
-                EvalConfig(tasks=(task_name,), checkpoints=cfg.world_models))[task_name].items()})
+                EvalConfig(tasks=(task_name,), checkpoints=cfg.world_models))[task_name].items()
+                if k.split(".")[0] in cfg.methods})
         make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
         return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles,
                               resample_streams=task.static_hidden_state) for m in cfg.methods}
