@@ -130,7 +130,7 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
     verdicts = iter([["white_table"], ["white_table"], ["white_table"]])
     monkeypatch.setattr(training, "train", fake_train)
     monkeypatch.setattr(training, "_classes_without_code",
-                        lambda task, m, ds, out: next(verdicts) if m.startswith("leapt") else [])
+                        lambda task, m, ds, out, clf: next(verdicts) if m.startswith("leapt") else [])
     training.train_task_models("fetch_tool", ["leapt_gru", "baseline_s"], "pilot", tmp_path / "data", tmp_path / "ck")
     assert seeds == [("leapt_gru", 0), ("leapt_gru", 1000), ("leapt_gru", 2000), ("baseline_s", 0)]
     attempts = json.loads((tmp_path / "ck" / "attempts.json").read_text())

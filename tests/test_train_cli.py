@@ -48,3 +48,25 @@ def test_checkpoint_from_another_method_in_the_way(data, tmp_path, capsys):
     rc = main(["train", "--task", "fetch_tool", "--method", "baseline_s", "--data", str(data), "--out", str(out), "--epochs", "1"])
     err = capsys.readouterr().err
     assert rc == 2 and "baseline_s.pt: truncated or corrupt checkpoint" in err
+
+
+def test_leapt_training_without_classifiers_says_the_reseed_rule_is_off(data, tmp_path, capsys):
+    """No world classifier where the rule looks: a warning before training names the folder and
+    --classifiers (the rule silently not firing left a collapsed codebook unnoticed once)."""
+    elsewhere = tmp_path / "clfs"
+    elsewhere.mkdir()
+    args = ["train", "--task", "fetch_tool", "--method", "leapt_gru", "--data", str(data), "--epochs", "1"]
+    assert main([*args, "--out", str(tmp_path / "ck")]) == 0
+    err = capsys.readouterr().err
+    assert "re-seed rule is off" in err and str(tmp_path / "classifiers") in err and "--classifiers" in err
+    assert main([*args, "--out", str(tmp_path / "ck2"), "--classifiers", str(elsewhere)]) == 0
+    err = capsys.readouterr().err
+    assert "re-seed rule is off" in err and str(elsewhere) in err
+    assert main([*args, "--out", str(tmp_path / "ck3"), "--classifiers", str(tmp_path / "none")]) == 2
+    assert "--classifiers" in capsys.readouterr().err
+
+
+def test_baseline_training_needs_no_classifiers_for_the_rule(data, tmp_path, capsys):
+    args = ["train", "--task", "fetch_tool", "--method", "baseline_d", "--data", str(data), "--epochs", "1"]
+    assert main([*args, "--out", str(tmp_path / "ck")]) == 0
+    assert "re-seed rule" not in capsys.readouterr().err

@@ -30,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="random seed for initialisation, batching and the split (default: the preset's seed "
                    "per method, 0 for most; the split then uses 0)")
     p.add_argument("--epochs", type=int, default=None, help="override the preset's number of epochs (for quick tries)")
+    p.add_argument("--classifiers", default=None, metavar="DIR",
+                   help="the task's evaluation classifiers, read by the check table and the LEAPT re-seed rule "
+                   "(default: <out>/../classifiers, i.e. checkpoints/classifiers)")
     p.add_argument("--no-resume", action="store_true", help="start from scratch even if a checkpoint exists")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: on a shared 2-core CPU two threads ran 13x slower)")
@@ -53,12 +56,16 @@ def run(args: argparse.Namespace) -> int:
     data = Path(args.data) if args.data else Path("data") / args.task
     out = Path(args.out) if args.out else Path("checkpoints") / args.task
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]
+    classifiers = Path(args.classifiers) if args.classifiers else None
+    if classifiers is not None and not classifiers.is_dir():
+        raise UserError(f"--classifiers {classifiers}: no such folder; give the folder that holds "
+                        f"{args.task}_world.pt (e.g. checkpoints/classifiers)")
     check_out(out, methods)
     # An explicit --data must exist; the default folder is collected when missing.
     ds = train_task_models(args.task, methods, args.preset, data, out, seed=args.seed, epochs=args.epochs,
-                           resume=not args.no_resume, collect_if_missing=args.data is None)
+                           resume=not args.no_resume, collect_if_missing=args.data is None, classifiers=classifiers)
     # ends with the check table (codebook purity, posterior reconstructions, held-out loss)
-    run_checks(args.task, methods, data, out, ds=ds)
+    run_checks(args.task, methods, data, out, classifiers=classifiers, ds=ds)
     return 0
 
 

@@ -24,7 +24,7 @@ def _bar(total: int, desc: str):
 
 def train_task_models(task: str, methods: list[str], preset_name: str, data: Path, out: Path, *,
                       seed: int | None = None, epochs: int | None = None, resume: bool = True,
-                      collect_if_missing: bool = True):
+                      collect_if_missing: bool = True, classifiers: Path | None = None):
     """Train `methods` (world models and/or "perspective") of `task` on the dataset at `data`,
     checkpoints to `out/<method>.pt`. A missing dataset is collected first when allowed.
 
@@ -46,6 +46,8 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
     if ds.manifest.get("task") != task:
         raise UserError(f"{data}: dataset is for task {ds.manifest.get('task')!r}, not {task!r}; pass --data for the right one")
     tr, va = split_episodes(ds.episodes, preset.val_fraction, 0 if seed is None else seed)
+    clf_root = classifier_root(out, classifiers)
+    world_clf = _world_classifier(task, clf_root) if any(m.startswith("leapt") for m in methods) else None
     cfg = model_config(task)
     print(f"{task}: {len(tr)} training / {len(va)} held-out episodes of T={ds.T}, preset {preset_name}")
     for m in methods:
@@ -62,7 +64,7 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
             shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
             done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
             print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
-            lost = _classes_without_code(task, m, ds, out) if m.startswith("leapt") else []
+            lost = _classes_without_code(task, m, ds, out, world_clf) if m.startswith("leapt") else []
             _record_attempt(out, m, init, lost)
             if not lost or attempt == MAX_RESEEDS:
                 break
@@ -77,13 +79,31 @@ MAX_RESEEDS = 2  #: retrains of a LEAPT model whose codebook leaves a class with
 RESEED_STEP = 1000  #: the next initialisation seed is seed + RESEED_STEP (the split stays)
 
 
-def _classes_without_code(task: str, method: str, ds, out: Path) -> list[str]:
-    """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty when the
-    classifiers are missing: then nothing is re-seeded, and the check table says why)."""
+def classifier_root(out: Path, classifiers: Path | None = None) -> Path:
+    """Where the check table and the re-seed rule find the task's classifiers: `classifiers`, or
+    `<out>/../classifiers` (checkpoints/classifiers beside checkpoints/<task>)."""
+    return Path(classifiers) if classifiers is not None else Path(out).parent / "classifiers"
+
+
+def _world_classifier(task: str, root: Path):
+    """The world classifier the re-seed rule reads, or None with a warning up front: without it a
+    collapsed LEAPT codebook would go unnoticed until the check table (and is not re-seeded)."""
+    import sys
 
     try:
-        clf = Classifier.load(checkpoint_path(task, "world", out.parent / "classifiers"))
-    except Exception:  # noqa: BLE001 - no instrument, no rule; run_checks reports it
+        return Classifier.load(checkpoint_path(task, "world", root))
+    except Exception as err:  # noqa: BLE001 - any unreadable classifier: no rule, said before training
+        print(f"WARNING: the re-seed rule is off for {task}'s LEAPT models: no usable world classifier in {root} "
+              f"({err}); pass --classifiers DIR (e.g. checkpoints/classifiers) or train them with "
+              f"`leapt-study classifiers train --task {task}`", file=sys.stderr)
+        return None
+
+
+def _classes_without_code(task: str, method: str, ds, out: Path, clf) -> list[str]:
+    """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty without a
+    classifier `clf`: then nothing is re-seeded, as said before training)."""
+
+    if clf is None:
         return []
     module, ck = load_checkpoint(out / f"{method}.pt", task, method, specs=ds.specs)
     return check_world_model(method, module, ds, ck["val_episodes"], clf, {}).classes_without_code
@@ -109,7 +129,7 @@ def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers
     import sys
 
 
-    root = classifiers if classifiers is not None else out.parent / "classifiers"
+    root = classifier_root(out, classifiers)
     try:
         clf = {v: Classifier.load(checkpoint_path(task, v, root)) for v in ("world", "ego")}
     except Exception as err:  # noqa: BLE001 - any unreadable classifier means: no checks, said plainly
