@@ -4,6 +4,11 @@ The last column is the ratio bf16 / fp32 measured in the same run; the header sa
 CPU computes bf16 natively (`leapt.nets.native_bf16`), i.e. which of the two training uses.
 
     .venv/bin/python bench/train_step.py [--task fetch_tool] [--batch 16] [--steps 8]
+    .venv/bin/python bench/train_step.py --task table_assembly --batches 8 16 [--threads 2]
+
+`--batches A B` instead times each method at batch A and at batch B in the training's precision
+and prints ms per step, ms per episode and the per-episode ratio B / A (what a preset's batch
+size costs for the same episodes seen).
 
 Uses data/<task> when present, otherwise a synthetic dataset of the same layout. One thread.
 """
@@ -59,9 +64,14 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--T", type=int, default=5, help="episode length for synthetic data")
     ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--batches", type=int, nargs=2, metavar=("A", "B"), help="compare two batch sizes instead")
+    ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     ds, src = dataset(args.task, args.T)
+    if args.batches:
+        compare_batches(ds, src, args.task, args.batches, args.steps, args.threads)
+        return
     batch = to_batch(ds, np.arange(min(args.batch, ds.episodes)))
     cfg = model_config(args.task)
     print(f"data {src}: batch {batch['robot_image'].shape[0]} x T{ds.T}, 1 thread, median of {args.steps} steps")
@@ -74,6 +84,23 @@ def main() -> None:
         f32 = time_steps(mod, batch, args.steps, False)
         b16 = time_steps(mod, batch, args.steps, True)
         print(f"{m:20s} {n:9d} {f32:9.1f} {b16:9.1f} {b16 / f32:9.2f}")
+
+
+def compare_batches(ds, src: str, task: str, sizes: list[int], steps: int, threads: int) -> None:
+    """ms per step and per episode of every method at two batch sizes, measured in the same run."""
+    bf16 = native_bf16()
+    a, b = sizes
+    print(f"data {src}: T{ds.T}, {threads} thread(s), {'bf16' if bf16 else 'fp32'}, median of {steps} steps")
+    print(f"{'method':20s} {f'ms/step {a}':>11s} {f'ms/step {b}':>11s} {f'ms/ep {a}':>9s} {f'ms/ep {b}':>9s} "
+          f"{'per-ep ratio':>12s}")
+    for m in (*METHODS, "perspective"):
+        per_step = []
+        for size in sizes:
+            torch.manual_seed(0)
+            mod = build_module(m, ds.specs, model_config(task)).train()
+            per_step.append(time_steps(mod, to_batch(ds, np.arange(min(size, ds.episodes))), steps, bf16))
+        ep_a, ep_b = per_step[0] / a, per_step[1] / b
+        print(f"{m:20s} {per_step[0]:11.1f} {per_step[1]:11.1f} {ep_a:9.1f} {ep_b:9.1f} {ep_b / ep_a:12.2f}")
 
 
 if __name__ == "__main__":

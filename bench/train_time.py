@@ -28,7 +28,7 @@ from study.tasks import model_config, train_preset  # noqa: E402
 
 
 def steps_for(preset, n_train: int, method: str) -> int:
-    per_epoch = -(-n_train // preset.batch_size)
+    per_epoch = -(-n_train // preset.for_method(method).batch_size)
     return per_epoch * (preset.pt_epochs if method == "perspective" else preset.epochs)
 
 

@@ -9,7 +9,7 @@ free of the simulator.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 PRESETS: tuple[str, ...] = ("pilot", "paper")
 
@@ -23,8 +23,11 @@ class TrainPreset:
     T: int  #: the task's episode length (for reference; the dataset decides)
     epochs: int  #: passes over the training episodes, world models
     pt_epochs: int  #: passes for d_chi
-    batch_size: int = 16  #: whole episodes per batch
+    batch_size: int = 16  #: whole episodes per batch (world models)
+    pt_batch_size: int | None = None  #: d_chi's batch, when it differs from the world models'
     lr: float = 6e-4
+    #: "constant", or "cosine": the rate falls from ``lr`` to 0 over the run along a half cosine
+    lr_schedule: str = "constant"
     grad_clip: float = 100.0
     val_fraction: float = 0.1  #: held-out episodes
     ckpt_every: int = 10  #: epochs between checkpoints (and validation)
@@ -32,3 +35,9 @@ class TrainPreset:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def for_method(self, method: str) -> TrainPreset:
+        """The settings one model trains with: d_chi (``perspective``) takes ``pt_batch_size``."""
+        if method == "perspective" and self.pt_batch_size is not None:
+            return replace(self, batch_size=self.pt_batch_size)
+        return self

@@ -227,6 +227,7 @@ def train(
     ``progress(total, desc)`` may return a bar with ``update(n)``, ``set_postfix(dict, refresh=)``
     and ``close()`` (e.g. ``tqdm``; leapt itself imports only torch and numpy)."""
     path = Path(path)
+    preset = preset.for_method(method)
     task = ds.manifest.get("task", "unknown")
     check_specs(ds, ds.specs, f"dataset for {task}")
     data_sum = ds.manifest.get("checksum") or arrays_checksum(ds.arrays)
@@ -277,8 +278,11 @@ def _fit(module: nn.Module, opt: torch.optim.Optimizer, batches: EpisodeBatches,
     wall0 = time.perf_counter() - (history[-1].get("wall_s", 0.0) if history else 0.0)
     bar = progress(steps, f"{task}/{method}") if progress else _NoBar()
     step = start * len(batches)
+    total = len(batches) * epochs
     for epoch in range(start, epochs):
         for batch in batches.epoch():
+            for group in opt.param_groups:  # from the step alone, so a resumed run continues the curve
+                group["lr"] = learning_rate(preset, step, total)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 loss, m = module.loss(batch)
             if not math.isfinite(float(loss.detach())):
@@ -300,10 +304,25 @@ def _fit(module: nn.Module, opt: torch.optim.Optimizer, batches: EpisodeBatches,
     bar.close()
 
 
+def learning_rate(preset: TrainPreset, step: int, total: int) -> float:
+    """The rate of optimiser step ``step`` (0-based) of ``total``: the preset's ``lr`` throughout,
+    or falling from it to 0 along a half cosine."""
+    if preset.lr_schedule == "constant":
+        return preset.lr
+    if preset.lr_schedule == "cosine":
+        return preset.lr * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / max(total, 1)))
+    raise ValueError(f"preset {preset.name!r}: lr_schedule {preset.lr_schedule!r} is not one of constant, cosine")
+
+
 def _run_settings(preset: TrainPreset) -> dict:
     """The preset fields that shape a run (epoch counts are stored per run, so changing d_chi's
     epochs does not invalidate the world models' checkpoints)."""
-    return {k: v for k, v in preset.to_dict().items() if k not in ("epochs", "pt_epochs", "episodes", "T")}
+    # pt_batch_size is in batch_size by now (TrainPreset.for_method)
+    skip = ("epochs", "pt_epochs", "episodes", "T", "pt_batch_size")
+    settings = {k: v for k, v in preset.to_dict().items() if k not in skip}
+    if settings["lr_schedule"] == "constant":  # runs made before the field existed had a constant rate
+        del settings["lr_schedule"]
+    return settings
 
 
 class _NoBar:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -307,6 +308,37 @@ def test_export_refuses_unfinished_or_missing_checkpoints(env, tmp_path):
     torch.save(ck, src / TASK / "baseline_d.pt")
     with pytest.raises(shipped.ShippedModelError, match="has not finished"):
         export_task(TASK, src, tmp_path / "out", log=None)
+
+
+def test_export_only_rewrites_the_named_models_and_keeps_the_rest(env, tmp_path):
+    """`models export --only leapt_gru` writes LEAPT-GRU and leaves the other models' files as
+    they were; the folder still verifies."""
+    out = tmp_path / "models"
+    shutil.copytree(env["models"], out)
+    shutil.copytree(env["root"] / "data", tmp_path / "data")
+    folder = out / TASK
+    before = {p.name: p.stat().st_mtime_ns for p in folder.glob("*.json")}
+    time.sleep(0.01)
+    assert main(["models", "export", "--from", str(env["ckpt"]), "--out", str(out), "--task", TASK,
+                 "--data", str(env["root"] / "data" / TASK), "--only", "leapt_gru"]) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in folder.glob("*.json")}
+    assert after["leapt_gru.json"] != before["leapt_gru.json"]
+    assert {k: v for k, v in after.items() if k != "leapt_gru.json"} == {k: v for k, v in before.items() if k != "leapt_gru.json"}
+    assert main(["models", "verify", "--models", str(out), "--task", TASK]) == 0
+
+
+def test_export_only_refuses_kept_models_of_another_dataset_or_an_unknown_name(env, tmp_path):
+    out = tmp_path / "models"
+    shutil.copytree(env["models"], out)
+    side = out / TASK / "perspective.json"
+    sidecar = json.loads(side.read_text())
+    sidecar["dataset_checksum"] = "0" * 64
+    side.write_text(json.dumps(sidecar))
+    data = env["root"] / "data" / TASK
+    with pytest.raises(shipped.ShippedModelError, match=r"perspective\.json: field `dataset_checksum`.*add it to --only"):
+        export_task(TASK, env["ckpt"], out, data, log=None, only=("leapt_gru",))
+    with pytest.raises(shipped.ShippedModelError, match="leapt_grue is not a shipped model"):
+        export_task(TASK, env["ckpt"], out, data, log=None, only=("leapt_grue",))
 
 
 # ---- the shipped set itself ---------------------------------------------------------------------

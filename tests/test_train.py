@@ -8,7 +8,7 @@ from synthetic import make_dataset
 from leapt.data import EpisodeBatches, split_episodes
 from leapt.models import ModelConfig
 from leapt.presets import TrainPreset
-from leapt.train import read_checkpoint, train
+from leapt.train import learning_rate, read_checkpoint, train
 from study.tasks import model_config, train_preset
 
 TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
@@ -19,8 +19,30 @@ def _threads():
     torch.set_num_threads(1)
 
 
-def _preset(epochs, ckpt_every=1, lr=2e-3):
-    return TrainPreset("test", 4, 3, epochs=epochs, pt_epochs=epochs, batch_size=4, lr=lr, ckpt_every=ckpt_every, bf16=False)
+def _preset(epochs, ckpt_every=1, lr=2e-3, lr_schedule="constant"):
+    return TrainPreset("test", 4, 3, epochs=epochs, pt_epochs=epochs, batch_size=4, lr=lr, ckpt_every=ckpt_every,
+                       bf16=False, lr_schedule=lr_schedule)
+
+
+class _StopAfter:
+    """A progress bar that interrupts training after `steps` optimiser steps (Ctrl-C mid-run)."""
+
+    def __init__(self, steps: int):
+        self.left = steps
+
+    def __call__(self, total, desc):
+        return self
+
+    def update(self, n):
+        self.left -= n
+        if self.left < 0:
+            raise KeyboardInterrupt
+
+    def set_postfix(self, *args, **kwargs):
+        pass
+
+    def close(self):
+        pass
 
 
 def test_overfits_tiny_dataset(tmp_path):
@@ -54,6 +76,47 @@ def test_resume_continues_identically(tmp_path):
     a, b = read_checkpoint(full)["state_dict"], read_checkpoint(part)["state_dict"]
     for k in a:
         torch.testing.assert_close(a[k], b[k], msg=k)
+
+
+@pytest.mark.parametrize("schedule", ["constant", "cosine"])
+def test_interrupted_run_resumes_to_the_same_weights(tmp_path, schedule):
+    """Ctrl-C after 2 of 4 epochs, then the same command again: the weights equal an uninterrupted
+    run's (the cosine rate is computed from the step, so the resumed run continues its curve)."""
+    ds = make_dataset(episodes=4, T=3, size=32, seed=0)
+    tr, va = split_episodes(4, 0.25, seed=0)  # 3 training episodes: one step per epoch
+    preset = _preset(4, lr_schedule=schedule)
+    full, part = tmp_path / "full.pt", tmp_path / "part.pt"
+    train("baseline_s", ds, tr, va, TINY, preset, full, seed=1)
+    with pytest.raises(KeyboardInterrupt):
+        train("baseline_s", ds, tr, va, TINY, preset, part, seed=1, progress=_StopAfter(2))
+    assert read_checkpoint(part)["epoch"] == 2 and not read_checkpoint(part)["finished"]
+    out = train("baseline_s", ds, tr, va, TINY, preset, part, seed=1)
+    assert out["epoch"] == 4 and out["finished"]
+    a, b = read_checkpoint(full)["state_dict"], read_checkpoint(part)["state_dict"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], msg=k)
+
+
+def test_cosine_rate_falls_from_lr_to_zero_and_constant_stays():
+    cos, const = _preset(4, lr=1e-3, lr_schedule="cosine"), _preset(4, lr=1e-3)
+    rates = [learning_rate(cos, step, 100) for step in range(101)]
+    assert rates[0] == pytest.approx(1e-3) and rates[50] == pytest.approx(5e-4) and rates[100] == pytest.approx(0.0)
+    assert all(a > b for a, b in zip(rates, rates[1:], strict=False))
+    assert {learning_rate(const, step, 100) for step in range(101)} == {1e-3}
+    with pytest.raises(ValueError, match="lr_schedule 'step'.*constant, cosine"):
+        learning_rate(_preset(4, lr_schedule="step"), 0, 100)
+
+
+def test_a_cosine_run_trains_other_weights_than_a_constant_one(tmp_path):
+    """The schedule is used (and recorded): the same seed and data give other weights."""
+    ds = make_dataset(episodes=4, T=3, size=32, seed=0)
+    runs = {}
+    for schedule in ("constant", "cosine"):
+        out = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(3, lr_schedule=schedule),
+                    tmp_path / f"{schedule}.pt", seed=0)
+        runs[schedule] = read_checkpoint(tmp_path / f"{schedule}.pt")["state_dict"]
+        assert out["preset"].get("lr_schedule", "constant") == schedule
+    assert any(not torch.equal(runs["constant"][k], runs["cosine"][k]) for k in runs["constant"])
 
 
 def test_finished_run_is_not_retrained(tmp_path):
@@ -136,3 +199,16 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
     attempts = json.loads((tmp_path / "ck" / "attempts.json").read_text())
     assert [a["seed"] for a in attempts if a["method"] == "leapt_gru"] == [0, 1000, 2000]
     assert attempts[-1] == {"method": "baseline_s", "seed": 0, "classes_without_code": []}
+
+
+def test_d_chi_trains_with_its_own_batch_and_records_it(tmp_path):
+    """pt_batch_size is d_chi's batch: its checkpoint counts steps and records settings by it,
+    while a world model of the same preset keeps batch_size."""
+    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
+    preset = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, pt_batch_size=4, lr=1e-3, bf16=False)
+    tr, va = np.arange(5), np.arange(5, 6)
+    world = train("baseline_d", ds, tr, va, TINY, preset, tmp_path / "w.pt", seed=0)
+    dchi = train("perspective", ds, tr, va, TINY, preset, tmp_path / "p.pt", seed=0)
+    assert (world["step"], world["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
+    assert (dchi["step"], dchi["preset"]["batch_size"]) == (2, 4)  # ceil(5 / 4)
+    assert "pt_batch_size" not in dchi["preset"]

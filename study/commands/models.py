@@ -25,6 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="dataset folder of the task trained on (default <from>/../data/<task>; one task only)")
     ep.add_argument("--dtype", default="bfloat16", choices=("bfloat16", "float32"),
                     help="world-model weights (default bfloat16; classifiers stay float32)")
+    ep.add_argument("--only", default=None, metavar="NAMES",
+                    help="comma-separated models to export (e.g. leapt_gru,baseline_s); the task's other shipped "
+                    "models stay and must share the dataset and held-out split (one task only)")
     ep.set_defaults(func=export)
     vp = msub.add_parser("verify", help="load every model of a folder, check it, and re-compute its held-out figures")
     vp.add_argument("--models", default="models/pilot", help="shipped folder (default models/pilot)")
@@ -51,11 +54,14 @@ def export(args: argparse.Namespace) -> int:
     tasks = _tasks(args.task)
     if args.data is not None and len(tasks) > 1:
         raise UserError("--data names one task's dataset; pass --task too")
+    only = tuple(n.strip() for n in args.only.split(",") if n.strip()) if args.only is not None else None
+    if only is not None and len(tasks) > 1:
+        raise UserError("--only names models of one task; pass --task too")
     src, out = Path(args.src), Path(args.out)
     if not src.is_dir():
         raise UserError(f"--from {src}: no such training folder; train with `leapt-study train --preset pilot --task T` first")
     for task in tasks:
-        export_task(task, src, out, Path(args.data) if args.data else None, dtype=args.dtype)
+        export_task(task, src, out, Path(args.data) if args.data else None, dtype=args.dtype, only=only)
     return _print_size(out)
 
 

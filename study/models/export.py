@@ -55,33 +55,69 @@ def _training_dataset(data: Path, task: str, checksum: str, source: Path):
 
 
 def export_task(task: str, src: Path, out: Path, data: Path | None = None, dtype: str = "bfloat16",
-                log: Callable[[str], None] | None = print) -> list[Path]:
+                log: Callable[[str], None] | None = print, only: tuple[str, ...] | None = None) -> list[Path]:
     """Convert the finished training checkpoints of `task` under `src` into the shipped layout
     under `out`; returns the sidecars written. The dataset (default `<src>/../data/<task>`) gives
-    the held-out episodes that are shipped beside the weights."""
+    the held-out episodes that are shipped beside the weights.
+
+    `only` (names of `all_names()`) exports those alone and keeps the other shipped models of the
+    task, which must have been trained on the same dataset and held-out split."""
     if dtype not in ("bfloat16", "float32"):
         raise ShippedModelError(f"--dtype {dtype!r} is not supported; use bfloat16 or float32")
+    names = _export_names(only)
     src, out = Path(src), Path(out)
     check_export_targets(out, task)
     data = Path(data) if data is not None else src.parent / "data" / task
-    cks = _world_checkpoints(task, src)
-    first_path, first = cks[WORLD_NAMES[0]]
-    ds = _training_dataset(data, task, first["dataset_checksum"], first_path)
-    sample, picked = _heldout_sample(task, ds, first, out)
+    cks = _world_checkpoints(task, src, [n for n in WORLD_NAMES if n in names])
     written = []
-    for name, (path, ck) in cks.items():
-        written.append(_export_world(task, name, path, ck, sample, picked, out, dtype, log))
+    if cks:
+        first_path, first = next(iter(cks.values()))
+        ds = _training_dataset(data, task, first["dataset_checksum"], first_path)
+        picked = np.asarray(sorted(first["val_episodes"])[:SAMPLE_EPISODES], dtype=np.int64)
+        _check_kept(out, task, [n for n in WORLD_NAMES if n not in names], first["dataset_checksum"], picked)
+        sample, picked = _heldout_sample(task, ds, first, out)
+        for name, (path, ck) in cks.items():
+            written.append(_export_world(task, name, path, ck, sample, picked, out, dtype, log))
     for view in CLASSIFIER_VIEWS:
-        written.append(_export_classifier(task, view, src, out, log))
+        if classifier_name(view) in names:
+            written.append(_export_classifier(task, view, src, out, log))
     return written
 
 
-def _world_checkpoints(task: str, src: Path) -> dict[str, tuple[Path, dict]]:
-    """The finished checkpoints of the world models and d_chi of `task` under `src` (name ->
+def _export_names(only: tuple[str, ...] | None) -> set[str]:
+    """The model names an export writes: all of them, or the valid subset `only`."""
+    if only is None:
+        return set(all_names())
+    unknown = sorted(set(only) - set(all_names()))
+    if unknown or not only:
+        raise ShippedModelError(f"--only {','.join(only)}: {', '.join(unknown) or 'nothing'} is not a shipped model; "
+                                f"name some of {', '.join(all_names())}")
+    return set(only)
+
+
+def _check_kept(out: Path, task: str, kept: list[str], checksum: str, picked: np.ndarray) -> None:
+    """Refuse a partial export whose kept world models (or d_chi) were trained on another dataset
+    or held-out split than the exported ones: the folder's held-out sample would not fit them."""
+    for name in kept:
+        side = out / task / f"{name}.json"
+        sidecar = _json_object(side)
+        if sidecar is None:
+            raise ShippedModelError(f"{side}: missing, and --only does not export {name}; add it to --only")
+        if sidecar.get("dataset_checksum") != checksum:
+            raise ShippedModelError(f"{side}: field `dataset_checksum` is not the exported models' {checksum[:12]}; "
+                                    f"retrain {name} on that dataset and add it to --only")
+        episodes = ((sidecar.get("heldout") or {}).get("sample") or {}).get("episodes")
+        if episodes != picked.tolist():
+            raise ShippedModelError(f"{side}: field `heldout.sample.episodes` is not the exported models' held-out "
+                                    f"split; retrain {name} with the same --seed and add it to --only")
+
+
+def _world_checkpoints(task: str, src: Path, names: list[str]) -> dict[str, tuple[Path, dict]]:
+    """The finished checkpoints `names` (world models and d_chi) of `task` under `src` (name ->
     (path, checkpoint)); refused unless all of them share one held-out split and one dataset."""
 
     cks = {}
-    for name in WORLD_NAMES:
+    for name in names:
         path = src / task / f"{name}.pt"
         if not path.is_file():
             raise ShippedModelError(f"{path}: missing; train it with `leapt-study train --preset pilot --task {task} --out {src / task}`")
@@ -94,11 +130,11 @@ def _world_checkpoints(task: str, src: Path) -> dict[str, tuple[Path, dict]]:
                                     f"{ck.get('preset', {}).get('name', 'pilot')} --task {task}` (it resumes)")
         cks[name] = (path, ck)
     vals = {tuple(ck["val_episodes"]) for _, ck in cks.values()}
-    if len(vals) != 1:
+    if len(vals) > 1:
         raise ShippedModelError(f"{src / task}: the models were trained on different held-out splits; retrain them with one "
                                 f"`leapt-study train --preset pilot --task {task}`")
     sums = {ck["dataset_checksum"] for _, ck in cks.values()}
-    if len(sums) != 1:
+    if len(sums) > 1:
         raise ShippedModelError(f"{src / task}: the models were trained on different datasets; retrain them with one "
                                 f"`leapt-study train --preset pilot --task {task}`")
     return cks
