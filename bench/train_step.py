@@ -10,7 +10,8 @@ CPU computes bf16 natively (`leapt.nets.native_bf16`), i.e. which of the two tra
 and prints ms per step, ms per episode and the per-episode ratio B / A (what a preset's batch
 size costs for the same episodes seen).
 
-Uses data/<task> when present, otherwise a synthetic dataset of the same layout. One thread.
+Uses data/<task> when present, otherwise a synthetic dataset of the same layout. One thread unless
+--threads says otherwise.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def main() -> None:
         return
     batch = to_batch(ds, np.arange(min(args.batch, ds.episodes)))
     cfg = model_config(args.task)
-    print(f"data {src}: batch {batch['robot_image'].shape[0]} x T{ds.T}, 1 thread, median of {args.steps} steps")
+    print(f"data {src}: batch {batch['robot_image'].shape[0]} x T{ds.T}, {args.threads} thread(s), median of {args.steps} steps")
     print(f"native bf16 on this CPU: {native_bf16()} (training uses {'bf16' if native_bf16() else 'fp32'})")
     print(f"{'method':20s} {'params':>9s} {'fp32 ms':>9s} {'bf16 ms':>9s} {'bf16/fp32':>9s}")
     for m in (*METHODS, "perspective"):

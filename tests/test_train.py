@@ -8,7 +8,7 @@ from synthetic import make_dataset
 from leapt.data import EpisodeBatches, split_episodes
 from leapt.models import ModelConfig
 from leapt.presets import TrainPreset
-from leapt.train import learning_rate, read_checkpoint, train
+from leapt.train import _NoBar, learning_rate, read_checkpoint, train
 from study.tasks import model_config, train_preset
 
 TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
@@ -24,7 +24,7 @@ def _preset(epochs, ckpt_every=1, lr=2e-3, lr_schedule="constant"):
                        bf16=False, lr_schedule=lr_schedule)
 
 
-class _StopAfter:
+class _StopAfter(_NoBar):
     """A progress bar that interrupts training after `steps` optimiser steps (Ctrl-C mid-run)."""
 
     def __init__(self, steps: int):
@@ -37,12 +37,6 @@ class _StopAfter:
         self.left -= n
         if self.left < 0:
             raise KeyboardInterrupt
-
-    def set_postfix(self, *args, **kwargs):
-        pass
-
-    def close(self):
-        pass
 
 
 def test_overfits_tiny_dataset(tmp_path):

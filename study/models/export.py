@@ -72,10 +72,11 @@ def export_task(task: str, src: Path, out: Path, data: Path | None = None, dtype
     written = []
     if cks:
         first_path, first = next(iter(cks.values()))
-        ds = _training_dataset(data, task, first["dataset_checksum"], first_path)
         picked = np.asarray(sorted(first["val_episodes"])[:SAMPLE_EPISODES], dtype=np.int64)
+        # the kept models' sidecars are checked before the dataset is read
         _check_kept(out, task, [n for n in WORLD_NAMES if n not in names], first["dataset_checksum"], picked)
-        sample, picked = _heldout_sample(task, ds, first, out)
+        ds = _training_dataset(data, task, first["dataset_checksum"], first_path)
+        sample = _heldout_sample(task, ds, first, picked, out)
         for name, (path, ck) in cks.items():
             written.append(_export_world(task, name, path, ck, sample, picked, out, dtype, log))
     for view in CLASSIFIER_VIEWS:
@@ -140,18 +141,17 @@ def _world_checkpoints(task: str, src: Path, names: list[str]) -> dict[str, tupl
     return cks
 
 
-def _heldout_sample(task: str, ds, first: dict, out: Path):
-    """Save the first held-out episodes of the training dataset `ds` beside the weights; returns
-    (that sample, the episodes picked)."""
+def _heldout_sample(task: str, ds, first: dict, picked: np.ndarray, out: Path):
+    """Save the held-out episodes `picked` of the training dataset `ds` beside the weights;
+    returns that sample."""
 
-    picked = np.asarray(sorted(first["val_episodes"])[:SAMPLE_EPISODES], dtype=np.int64)
     keep = [s for s in ds.specs if s.role in TRAIN_ROLES]
     sample = Dataset(keep, {s.name: ds.arrays[s.name][picked] for s in keep},
                      {"task": task, "source_checksum": first["dataset_checksum"], "source_episodes": picked.tolist(),
                       "source_seed": ds.manifest.get("seed"), "source_size": ds.episodes,
                       "note": "held-out episodes of the training dataset, for re-checking the shipped models"})
     save_dataset(sample, out / task / HELDOUT_DIR)
-    return sample, picked
+    return sample
 
 
 def _export_world(task: str, name: str, path: Path, ck: dict, sample, picked: np.ndarray, out: Path, dtype: str,
