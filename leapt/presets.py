@@ -25,6 +25,8 @@ class TrainPreset:
     pt_epochs: int  #: passes for d_chi
     batch_size: int = 16  #: whole episodes per batch (world models)
     pt_batch_size: int | None = None  #: d_chi's batch, when it differs from the world models'
+    #: (method, batch) pairs: a world model whose batch differs from ``batch_size``
+    method_batch: tuple[tuple[str, int], ...] = ()
     lr: float = 6e-4
     #: "constant", or "cosine": the rate falls from ``lr`` to 0 over the run along a half cosine
     lr_schedule: str = "constant"
@@ -37,7 +39,9 @@ class TrainPreset:
         return asdict(self)
 
     def for_method(self, method: str) -> TrainPreset:
-        """The settings one model trains with: d_chi (``perspective``) takes ``pt_batch_size``."""
+        """The settings one model trains with: d_chi (``perspective``) takes ``pt_batch_size``, a
+        world model named in ``method_batch`` its batch there."""
         if method == "perspective" and self.pt_batch_size is not None:
             return replace(self, batch_size=self.pt_batch_size)
-        return self
+        batch = dict(self.method_batch).get(method)
+        return self if batch is None else replace(self, batch_size=batch)

@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from study.evaluation.targets import kl_markdown, target_figures, targets_markdown
+from study.evaluation.targets import _verdict, kl_markdown, target_figures, targets_markdown
 
 
 def _rows(values: dict[str, list[float]], limit: list[float], task: str = "fetch_tool") -> pd.DataFrame:
@@ -46,3 +46,10 @@ def test_kl_table_reports_mean_and_sd_over_evaluations():
     b = _rows({"leapt_gru": [3.0, 3.0]}, limit=[0.0, 0.0])
     table = kl_markdown([a, b], methods=("leapt_gru",))
     assert "| fetch_tool | belief_pt | 2.000 ± 1.414 |" in table
+
+
+def test_a_miss_under_a_hundredth_is_not_printed_as_zero():
+    """0.795 wins against the 0.8 target is a miss; with two decimals it read "missed by 0.00"."""
+    assert _verdict("table_assembly/wins", 0.795) == "missed by 0.005"
+    assert _verdict("table_assembly/wins", 0.75) == "missed by 0.05"
+    assert _verdict("table_assembly/wins", 0.8) == "met"

@@ -1,5 +1,7 @@
 """The training loop: it learns, batches are whole episodes, and it resumes where it stopped."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -206,3 +208,18 @@ def test_d_chi_trains_with_its_own_batch_and_records_it(tmp_path):
     assert (world["step"], world["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
     assert (dchi["step"], dchi["preset"]["batch_size"]) == (2, 4)  # ceil(5 / 4)
     assert "pt_batch_size" not in dchi["preset"]
+
+
+def test_a_world_model_named_in_method_batch_trains_with_that_batch(tmp_path):
+    """method_batch overrides batch_size for the models it names only, and the run settings record
+    the batch used, not the table (other models' checkpoints are not invalidated by it)."""
+    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
+    plain = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, lr=1e-3, bf16=False)
+    preset = replace(plain, method_batch=(("baseline_d", 5),))
+    tr, va = np.arange(5), np.arange(5, 6)
+    named = train("baseline_d", ds, tr, va, TINY, preset, tmp_path / "d.pt", seed=0)
+    other = train("baseline_s", ds, tr, va, TINY, preset, tmp_path / "s.pt", seed=0)
+    assert (named["step"], named["preset"]["batch_size"]) == (1, 5)  # ceil(5 / 5)
+    assert (other["step"], other["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
+    assert "method_batch" not in other["preset"]
+    assert other["preset"] == train("baseline_s", ds, tr, va, TINY, plain, tmp_path / "s2.pt", seed=0)["preset"]

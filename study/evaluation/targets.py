@@ -58,18 +58,23 @@ def gap_target(task: str) -> float:
     return task_class(task).gap_target
 
 
+def _missed(by: float) -> str:
+    # a miss under 0.01 keeps its third decimal: "missed by 0.00" would read as met
+    return f"missed by {by:.3f}" if by < 0.01 else f"missed by {by:.2f}"
+
+
 def _verdict(key: str, mean: float) -> str:
     task, kind, *rest = key.split("/")
     if kind == "gap":
         target = gap_target(task)
-        return "met" if mean <= target else f"missed by {mean - target:.2f}"
+        return "met" if mean <= target else _missed(mean - target)
     if kind == "wins":
-        return "met" if mean >= WIN_TARGET else f"missed by {WIN_TARGET - mean:.2f}"
+        return "met" if mean >= WIN_TARGET else _missed(WIN_TARGET - mean)
     cond, method = rest
     if method in LEAPT:
-        return "met" if mean >= FB_LEAPT else f"missed by {FB_LEAPT - mean:.2f}"
+        return "met" if mean >= FB_LEAPT else _missed(FB_LEAPT - mean)
     if cond == "switched":
-        return "met" if mean < FB_BASELINE else f"missed by {mean - FB_BASELINE + 1e-9:.2f}"
+        return "met" if mean < FB_BASELINE else _missed(mean - FB_BASELINE + 1e-9)
     return "(no target)"
 
 

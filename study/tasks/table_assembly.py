@@ -46,12 +46,14 @@ class TableAssembly(Task):
     # batch (3,510 steps). Measured on LEAPT-GRU's belief-PT gap (12 test episodes, seed 0): 13
     # epochs at 16 a batch 1.12, at 8 a batch 0.77 (the same compute), 26 / 39 epochs at 16 0.56 /
     # 0.50; a cosine rate at 8 a batch 1.16, lr 1.2e-3 left q(h | y) uniform (no codebook).
+    # LEAPT-T keeps 16 a batch (1,768 steps): at 8 its robot belief improved and its human streams
+    # got worse, belief PT 1.81 against 0.84 on validation episodes (`evaluate --seed 1`, 12 episodes).
     # d_chi keeps 16 a batch and 50 epochs (3,400 steps, ~7 min): at 10 it drew no socket and every
     # low view it rendered read as "aligned" (0.74 of held-out renders right, 0.94 at 50).
     presets = {
         "paper": TrainPreset("paper", 300, 10, epochs=700, pt_epochs=200, lr=3e-4, ckpt_every=20),
         "pilot": TrainPreset("pilot", 1200, 10, epochs=26, pt_epochs=50, batch_size=8, pt_batch_size=16, lr=6e-4,
-                             ckpt_every=2),
+                             method_batch=(("leapt_transformer", 16),), ckpt_every=2),
     }
     # No h_{t-1} in the h prior: q(h | y) barely changes within an episode, so the prior learnt to
     # copy h_{t-1} and, fed its own first sample at test, ignored later answers (probe: 3.79 with,
