@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
+from leapt.config import METHODS
+
 PRESETS: tuple[str, ...] = ("pilot", "paper")
 
 
@@ -34,6 +36,12 @@ class TrainPreset:
     val_fraction: float = 0.1  #: held-out episodes
     ckpt_every: int = 10  #: epochs between checkpoints (and validation)
     bf16: bool = True  #: autocast convs to bf16 where the CPU has it natively; losses stay fp32
+
+    def __post_init__(self) -> None:
+        # a misspelt method would otherwise train silently with batch_size
+        unknown = [m for m, _ in self.method_batch if m not in METHODS]
+        if unknown:
+            raise ValueError(f"preset {self.name!r}: method_batch names {unknown}; expected world models among {list(METHODS)}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -223,3 +223,5 @@ def test_a_world_model_named_in_method_batch_trains_with_that_batch(tmp_path):
     assert (other["step"], other["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
     assert "method_batch" not in other["preset"]
     assert other["preset"] == train("baseline_s", ds, tr, va, TINY, plain, tmp_path / "s2.pt", seed=0)["preset"]
+    with pytest.raises(ValueError, match="method_batch names \\['leapt_gruu'\\]"):
+        replace(plain, method_batch=(("leapt_gruu", 8),))
