@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 import json
-import signal
+import os
 from pathlib import Path
 
 import pytest
@@ -54,12 +54,10 @@ def _listeners(port: int) -> list[str]:
 
 
 def _stop(proc) -> None:
-    proc.send_signal(signal.SIGINT)  # the server closes its file cleanly on Ctrl-C
-    try:
-        proc.wait(timeout=30)
-    except Exception:
-        proc.kill()
-        proc.wait()
+    """Stop the server and its viewer binary, and check that nothing of it is left running."""
+    viewer.stop_viewer(proc)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)
 
 
 def _check_received(received: Path, out: Path, participants: list[str]) -> None:

@@ -7,6 +7,7 @@ Every viewer and server this project starts binds to the loopback interface only
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -144,6 +145,37 @@ def spawn_viewer(port: int | None = None, *, headless: bool = False, save: str |
         if viewer_listening(url, 0.2):
             return url, proc
         time.sleep(0.1)
-    proc.terminate()
+    stop_viewer(proc, grace_s=0.0)
     raise RecordingError(f"the Rerun viewer did not listen on {LOOPBACK}:{port} within {wait_s:.0f} s; "
                          "open the recordings later with `leapt-study view DIR`")
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def stop_viewer(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """Stop a viewer that `spawn_viewer` started, with everything in its process group.
+
+    `rerun` is a Python launcher whose child is the viewer binary: a signal to the launcher alone
+    leaves the binary running (and its port bound) after the launcher exits. Ctrl-C first (the
+    binary closes a --save file cleanly), then SIGTERM, then SIGKILL, `grace_s` apart."""
+    pgid = proc.pid  # start_new_session=True: the launcher leads its own group
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(pgid, sig)
+        except ProcessLookupError:
+            break
+        deadline = time.monotonic() + grace_s
+        while True:
+            proc.poll()  # reap the launcher, or the group never empties
+            if not _group_alive(pgid) or time.monotonic() >= deadline:
+                break
+            time.sleep(0.05)
+        if not _group_alive(pgid):
+            break
+    proc.wait()
