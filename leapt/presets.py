@@ -25,9 +25,8 @@ class TrainPreset:
     T: int  #: the task's episode length (for reference; the dataset decides)
     epochs: int  #: passes over the training episodes, world models
     pt_epochs: int  #: passes for d_chi
-    batch_size: int = 16  #: whole episodes per batch (world models)
-    pt_batch_size: int | None = None  #: d_chi's batch, when it differs from the world models'
-    #: (method, batch) pairs: a world model whose batch differs from ``batch_size``
+    batch_size: int = 16  #: whole episodes per batch
+    #: (model, batch) pairs: a world model or d_chi (``perspective``) whose batch differs from ``batch_size``
     method_batch: tuple[tuple[str, int], ...] = ()
     lr: float = 6e-4
     #: "constant", or "cosine": the rate falls from ``lr`` to 0 over the run along a half cosine
@@ -38,18 +37,17 @@ class TrainPreset:
     bf16: bool = True  #: autocast convs to bf16 where the CPU has it natively; losses stay fp32
 
     def __post_init__(self) -> None:
-        # a misspelt method would otherwise train silently with batch_size
-        unknown = [m for m, _ in self.method_batch if m not in METHODS]
+        # a misspelt name would otherwise train silently with batch_size
+        models = [*METHODS, "perspective"]
+        unknown = [m for m, _ in self.method_batch if m not in models]
         if unknown:
-            raise ValueError(f"preset {self.name!r}: method_batch names {unknown}; expected world models among {list(METHODS)}")
+            raise ValueError(f"preset {self.name!r}: method_batch names {unknown}; expected some of {models}")
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def for_method(self, method: str) -> TrainPreset:
-        """The settings one model trains with: d_chi (``perspective``) takes ``pt_batch_size``, a
-        world model named in ``method_batch`` its batch there."""
-        if method == "perspective" and self.pt_batch_size is not None:
-            return replace(self, batch_size=self.pt_batch_size)
+        """The settings one model (a method or ``perspective``) trains with: its batch from
+        ``method_batch`` where it is named there."""
         batch = dict(self.method_batch).get(method)
         return self if batch is None else replace(self, batch_size=batch)

@@ -317,8 +317,8 @@ def learning_rate(preset: TrainPreset, step: int, total: int) -> float:
 def _run_settings(preset: TrainPreset) -> dict:
     """The preset fields that shape a run (epoch counts are stored per run, so changing d_chi's
     epochs does not invalidate the world models' checkpoints)."""
-    # pt_batch_size and method_batch are in batch_size by now (TrainPreset.for_method)
-    skip = ("epochs", "pt_epochs", "episodes", "T", "pt_batch_size", "method_batch")
+    # method_batch is in batch_size by now (TrainPreset.for_method)
+    skip = ("epochs", "pt_epochs", "episodes", "T", "method_batch")
     settings = {k: v for k, v in preset.to_dict().items() if k not in skip}
     if settings["lr_schedule"] == "constant":  # runs made before the field existed had a constant rate
         del settings["lr_schedule"]

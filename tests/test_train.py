@@ -198,10 +198,11 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
 
 
 def test_d_chi_trains_with_its_own_batch_and_records_it(tmp_path):
-    """pt_batch_size is d_chi's batch: its checkpoint counts steps and records settings by it,
+    """d_chi's batch in method_batch: its checkpoint counts steps and records settings by it,
     while a world model of the same preset keeps batch_size."""
     ds = make_dataset(episodes=6, T=3, size=32, seed=0)
-    preset = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, pt_batch_size=4, lr=1e-3, bf16=False)
+    preset = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, lr=1e-3, bf16=False,
+                          method_batch=(("perspective", 4),))
     tr, va = np.arange(5), np.arange(5, 6)
     world = train("baseline_d", ds, tr, va, TINY, preset, tmp_path / "w.pt", seed=0)
     dchi = train("perspective", ds, tr, va, TINY, preset, tmp_path / "p.pt", seed=0)

@@ -150,12 +150,18 @@ def spawn_viewer(port: int | None = None, *, headless: bool = False, save: str |
                          "open the recordings later with `leapt-study view DIR`")
 
 
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True
+def _group_gone(proc: subprocess.Popen, wait_s: float) -> bool:
+    """Whether every process of `proc`'s group has exited within `wait_s` (the launcher reaped)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        proc.poll()  # reap the launcher, or the group never empties
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)
 
 
 def stop_viewer(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
@@ -164,18 +170,11 @@ def stop_viewer(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
     `rerun` is a Python launcher whose child is the viewer binary: a signal to the launcher alone
     leaves the binary running (and its port bound) after the launcher exits. Ctrl-C first (the
     binary closes a --save file cleanly), then SIGTERM, then SIGKILL, `grace_s` apart."""
-    pgid = proc.pid  # start_new_session=True: the launcher leads its own group
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         try:
-            os.killpg(pgid, sig)
+            os.killpg(proc.pid, sig)  # start_new_session=True: the launcher leads its own group
         except ProcessLookupError:
             break
-        deadline = time.monotonic() + grace_s
-        while True:
-            proc.poll()  # reap the launcher, or the group never empties
-            if not _group_alive(pgid) or time.monotonic() >= deadline:
-                break
-            time.sleep(0.05)
-        if not _group_alive(pgid):
+        if _group_gone(proc, grace_s):
             break
     proc.wait()

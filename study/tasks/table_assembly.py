@@ -52,8 +52,8 @@ class TableAssembly(Task):
     # low view it rendered read as "aligned" (0.74 of held-out renders right, 0.94 at 50).
     presets = {
         "paper": TrainPreset("paper", 300, 10, epochs=700, pt_epochs=200, lr=3e-4, ckpt_every=20),
-        "pilot": TrainPreset("pilot", 1200, 10, epochs=26, pt_epochs=50, batch_size=8, pt_batch_size=16, lr=6e-4,
-                             method_batch=(("leapt_transformer", 16),), ckpt_every=2),
+        "pilot": TrainPreset("pilot", 1200, 10, epochs=26, pt_epochs=50, batch_size=8, lr=6e-4,
+                             method_batch=(("leapt_transformer", 16), ("perspective", 16)), ckpt_every=2),
     }
     # No h_{t-1} in the h prior: q(h | y) barely changes within an episode, so the prior learnt to
     # copy h_{t-1} and, fed its own first sample at test, ignored later answers (probe: 3.79 with,
