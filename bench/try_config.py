@@ -1,10 +1,11 @@
 """Train one method of one task with model-config overrides, for one-change-at-a-time experiments.
 
     .venv/bin/python bench/try_config.py --task table_assembly --method leapt_gru --out /tmp/exp \
-        --set entropy_bonus=10 confidence_bonus=10 [--epochs 40]
+        --set entropy_bonus=10 confidence_bonus=10 [--epochs 40] [--data DIR] [--threads 2]
 
 Copies checkpoints/<task>/perspective.pt into --out (so bench/codebook.py and bench/sample_sheets.py
-can read --out), then prints the last training metrics. The split and seed are the pilot's.
+can read --out), then prints the last training metrics. The split, seed and the method's batch
+(``TrainPreset.for_method``) are the pilot's; ``--data`` trains on another collected dataset.
 """
 
 from __future__ import annotations
@@ -35,12 +36,14 @@ def main() -> None:
     ap.add_argument("--set", nargs="*", default=[], help="ModelConfig field=value overrides")
     ap.add_argument("--epochs", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--data", default=None, help="dataset folder (default data/<task>)")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     args = ap.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     cfg = model_config(args.task)
     cfg = replace(cfg, **{k: ast.literal_eval(v) for k, v in (s.split("=", 1) for s in args.set)})
-    pilot = train_preset(args.task, "pilot")
-    ds = load_dataset(f"data/{args.task}")
+    pilot = train_preset(args.task, "pilot").for_method(args.method)  # its batch, as `train` uses
+    ds = load_dataset(args.data or f"data/{args.task}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(Path("checkpoints") / args.task / "perspective.pt", out / "perspective.pt")

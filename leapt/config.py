@@ -37,6 +37,7 @@ class ModelConfig:
     prior_prev_h: bool = False  #: feed h_{t-1} to p(h_t | ...) (tasks whose hidden state moves with actions)
     h_prev_dropout: float = 0.5  #: dropout on h_{t-1} in the h prior when it is fed
     prior_feat: bool = False  #: LEAPT: the h prior also reads the inference network's output (the ego history)
+    prior_prev_s: bool = True  #: LEAPT: the h prior reads s_{t-1} besides s_t
     y_drop: float = 0.5  #: Baseline-S: probability that an episode's y inputs are zeroed
 
     def to_dict(self) -> dict:
@@ -59,7 +60,7 @@ class ModelConfig:
 #: Settings that only LEAPT's h part reads, and one only Baseline-S reads: a change to them
 #: leaves the other methods' trained models (and d_chi) current.
 LEAPT_ONLY = ("h_groups", "h_classes", "unimix", "h_kl_dyn", "h_kl_rep", "h_rep_free", "entropy_bonus",
-              "confidence_bonus", "y_detach_s", "prior_prev_h", "h_prev_dropout", "prior_feat")
+              "confidence_bonus", "y_detach_s", "prior_prev_h", "h_prev_dropout", "prior_feat", "prior_prev_s")
 BASELINE_S_ONLY = ("y_drop",)
 
 

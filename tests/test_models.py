@@ -292,3 +292,16 @@ def test_the_h_prior_reads_the_ego_history_only_when_asked(ds, prior_feat):
     a = model.h_prior(*args, feat).probs
     b = model.h_prior(*args, feat + 1.0).probs
     assert torch.allclose(a, b) is not prior_feat
+
+
+@pytest.mark.parametrize("prior_prev_s", [True, False])
+def test_the_h_prior_reads_the_previous_s_only_when_asked(ds, prior_prev_s):
+    """`prior_prev_s=False` drops s_{t-1} from p(h_t | ...); the default reads it."""
+    cfg = ModelConfig(**{**SMALL.to_dict(), "channels": (8, 8, 16, 16), "prior_prev_s": prior_prev_s})
+    model = build_model("leapt_gru", ds.specs, cfg).eval()
+    n, s = 3, torch.randn(3, cfg.s_dim)
+    rest = (torch.zeros(n, model.h_dim), torch.zeros(n, model.act_dim), torch.zeros(n, model.msg_dim),
+            torch.zeros(n, model.msg_dim), torch.zeros(n, 1), torch.zeros(n, model.inference.out_dim))
+    a = model.h_prior(s, torch.zeros_like(s), *rest).probs
+    b = model.h_prior(s, torch.randn_like(s) * 3.0, *rest).probs
+    assert torch.allclose(a, b) is not prior_prev_s

@@ -3,7 +3,7 @@
 - s_t Gaussian, q(s_t | v(x_1:t)) from the causal inference network over ego inputs (GRU or
   Transformer); prior p(s_1) = N(0, I), p(s_t | s_{t-1}, h_{t-1}, a_{t-1}).
 - h_t categorical (straight-through, unimix), q(h_t | y_t) in training; prior
-  p(h_t | s_t, s_{t-1}, a_{t-1}, m_t, OR(m_1:t) [, h_{t-1}]) used at test. p(h_1 | s_1) is the same
+  p(h_t | s_t [, s_{t-1}], a_{t-1}, m_t, OR(m_1:t) [, h_{t-1}]) used at test. p(h_1 | s_1) is the same
   network with s_{t-1} = 0 and a first-step flag.
 - x decoded from s, y from [s, h].
 
@@ -42,7 +42,7 @@ class LeaptModel(WorldModel):
         self.y_encoder = MultiEncoder(self.complete_specs, c.channels, c.embed, c.hidden)
         self.post_h = mlp(c.embed, self.h_dim, c.hidden, 1)
         self.prior_s = mlp(c.s_dim + self.h_dim + self.act_dim, 2 * c.s_dim, c.hidden, 2)
-        prior_h_in = (2 * c.s_dim + self.act_dim + 2 * self.msg_dim + 1 + (self.h_dim if c.prior_prev_h else 0)
+        prior_h_in = ((2 if c.prior_prev_s else 1) * c.s_dim + self.act_dim + 2 * self.msg_dim + 1 + (self.h_dim if c.prior_prev_h else 0)
                       + (self.inference.out_dim if c.prior_feat else 0))
         self.prior_h = mlp(prior_h_in, self.h_dim, c.hidden, 2)
         self.x_dec = self._make_decoders(self.ego_targets, c.s_dim)
@@ -53,8 +53,8 @@ class LeaptModel(WorldModel):
 
     def h_prior(self, s: Tensor, s_prev: Tensor, h_prev: Tensor, act: Tensor, msg: Tensor, msg_or: Tensor, first: Tensor,
                 feat: Tensor) -> OneHotCategorical:
-        """p(h_t | s_t, s_{t-1}, a_{t-1}, m_t, OR m_1:t [, h_{t-1}] [, v(x_1:t)]); all ``[..., D]``."""
-        parts = [s, s_prev, act, msg, msg_or, first]
+        """p(h_t | s_t [, s_{t-1}], a_{t-1}, m_t, OR m_1:t [, h_{t-1}] [, v(x_1:t)]); all ``[..., D]``."""
+        parts = [s, s_prev, act, msg, msg_or, first] if self.cfg.prior_prev_s else [s, act, msg, msg_or, first]
         if self.cfg.prior_prev_h:
             parts.append(h_prev)
         if self.cfg.prior_feat:
