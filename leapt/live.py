@@ -13,6 +13,8 @@ same seed gives the same particles.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -31,16 +33,19 @@ class LiveBelief:
     """Causal belief state of one method over an episode (call :meth:`reset` between episodes).
 
     ``n`` particles; ``track_human`` runs belief PT in every step (needs d_chi and the human pose);
-    ``bf16`` autocasts the networks (faster convs on AMX CPUs, slightly different samples)."""
+    ``bf16`` autocasts the networks (faster convs on AMX CPUs, slightly different samples);
+    ``resample_streams``: True, False, or a predicate over a step's arrays saying at which steps."""
 
     def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0,
-                 track_human: bool = True, bf16: bool = False, resample_streams: bool = False):
+                 track_human: bool = True, bf16: bool = False,
+                 resample_streams: bool | Callable[[dict], bool] = False):
         self.model, self.perspective, self.n, self.seed, self.bf16 = model.eval(), perspective, n, seed, bf16
         # With a static hidden state (Fetch-Tool: the instruction never changes), a robot particle
         # whose discrete hypothesis h changes was a wrong hypothesis replaced by another: its
         # human stream is replaced by the stream of a particle that held the new hypothesis
         # (particle-filter resampling of the joint particle), so stream i always simulates a
-        # human who has seen particle i's world. Not where actions move the hidden state.
+        # human who has seen particle i's world. Not at a step into which an action moved the
+        # hidden state (a predicate over the step's arrays then says which steps are safe).
         self.resample_streams = resample_streams
         # A deterministic model's N particles are N copies of one latent: compute one, hand out N
         # (Baseline-D decoded, rendered and tracked the same latent 32 times per step).
@@ -99,7 +104,7 @@ class LiveBelief:
             before = (self.robot.get("particles") or {}).get("h")
             self.robot = self.model.observe(self.robot, inputs)
             if self.track_human and all(k in step for k in self.other_pose_names) and self.other_pose_names:
-                if self.resample_streams and before is not None:
+                if before is not None and self._resamples(step):
                     self.human = self.model.select_streams(self.human, self._ancestors(before, self.robot["particles"]["h"]))
                 self._observe_human(inputs, step, human or {})
             return self._take(self.robot["particles"], self.n)
@@ -107,6 +112,10 @@ class LiveBelief:
         out = self._run(go)
         self.t += 1
         return out
+
+    def _resamples(self, step: dict) -> bool:
+        rule = self.resample_streams
+        return bool(rule(step)) if callable(rule) else bool(rule)
 
     @staticmethod
     def _ancestors(before: Tensor, after: Tensor) -> Tensor:

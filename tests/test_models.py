@@ -222,6 +222,22 @@ def test_changed_particles_continue_a_stream_that_held_their_new_hypothesis():
     assert lonely.tolist() == [0, 1]
 
 
+def test_a_resampling_predicate_decides_per_step(ds, monkeypatch):
+    """`resample_streams` as a predicate over the step's arrays: the streams are resampled at the
+    steps where it is true (from the second step on) and at no other."""
+    model = build_model("leapt_gru", ds.specs, SMALL)
+    calls = []
+    select = model.select_streams
+    monkeypatch.setattr(model, "select_streams", lambda state, idx: calls.append(len(idx)) or select(state, idx))
+    steps = [{k: v[0, t] for k, v in ds.arrays.items()} for t in range(4)]
+    allowed = [id(steps[2]), id(steps[3])]
+    live = LiveBelief(model, PerspectiveModel(ds.specs, SMALL), n=3, seed=0,
+                      resample_streams=lambda arrays: id(arrays) in allowed)
+    for t, step in enumerate(steps):
+        live.observe(step)
+        assert len(calls) == max(0, t - 1)
+
+
 def test_select_streams_gathers_every_per_stream_state(ds):
     for method in ("leapt_gru", "leapt_transformer"):
         model = build_model(method, ds.specs, SMALL)

@@ -128,7 +128,9 @@ def test_record_setting_keeps_the_results_and_drops_what_it_says(finished, ckpt,
         assert not any(e.endswith("/human_view") for e in entities)
         assert len(entities["/fetch_tool/methods/leapt_gru/robot_belief"]) == 5
         assert len(entities["/table_assembly/metrics/kl/human_belief/baseline_d"]) == 10
-        assert path.stat().st_size < 0.75 * (finished / f"{pid}.rrd").stat().st_size
+        # Rerun batches chunks by time, so the full file's size moves by ~15 % with the machine's
+        # load (1.51-1.76 MB for the same session); its image streams are a third of it or more
+        assert path.stat().st_size < 0.85 * (finished / f"{pid}.rrd").stat().st_size
 
 
 def test_each_step_carries_its_dialogue(finished):

@@ -317,6 +317,13 @@ class Task(ABC):
     #: answer), chosen per task by measurement (docs/MODELS.md, "What the human streams are fed").
     streams_hear_dialogue: bool = True
 
+    def stream_resampling(self) -> bool | Callable[[dict], bool]:
+        """When belief PT may resample the human streams with the robot particles
+        (`leapt.live.LiveBelief(resample_streams=...)`): at every step where the hidden state is
+        static, never by default; a task whose robot actions move it gives a predicate over a
+        step's arrays that is true where no action moved it into that step."""
+        return self.static_hidden_state
+
     def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
         """Inference inputs that belief-PT human streams receive instead of the robot's.
 

@@ -343,6 +343,13 @@ class TableAssembly(Task):
         return TestPlan("human_near_low", reset_seed, {"hole": hole, "table_x": 0.0, "human": (0.0, 0.45),
                                                       "robot": (0.0, 1.25)}, "hole", list(range(13)))
 
+    def stream_resampling(self):
+        """Only where the robot moved no table into the step: h is the bin of d = hole - table,
+        which only the table's moves change, so an h that changes otherwise was a wrong
+        hypothesis (chosen on the validation plans, docs/RESULTS.md)."""
+        moves = [self.robot_actions.index(a) for a in ("table_left", "table_right")]
+        return lambda arrays: not any(np.asarray(arrays["prev_action"])[i] > 0.5 for i in moves)
+
     def test_actor(self, plan: TestPlan):
         return self.session_policy().act  # the robot of the study sessions
 
