@@ -24,62 +24,44 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import leapt.live as live  # noqa: E402
-from study.evaluation.episode import EGO_IMAGE, _images  # noqa: E402
+from study.evaluation.episode import _sample  # noqa: E402
 from study.evaluation.plans import episode_plan, run_world  # noqa: E402
 from study.evaluation.run import EvalConfig, live_methods, stored_classifiers  # noqa: E402
 from study.tasks import make_task  # noqa: E402
 
 
-def first_step_prior(model, flag: dict) -> None:
-    """Wrap ``model.h_prior`` so that, while ``flag['on']``, it runs its first-step path."""
-    prior = model.h_prior
+def use_first_step_path(lb) -> None:
+    """From now on, run the h prior of `lb`'s human streams (not its robot) on its first-step path."""
+    prior, observe_human = lb.model.h_prior, lb._observe_human
+    streams = {"on": False}
 
-    def wrapped(s, s_prev, h_prev, act, msg, msg_or, first, feat):
-        if flag["on"]:
+    def h_prior(s, s_prev, h_prev, act, msg, msg_or, first, feat):
+        if streams["on"]:
             s_prev, first = torch.zeros_like(s_prev), torch.ones_like(first)
         return prior(s, s_prev, h_prev, act, msg, msg_or, first, feat)
 
-    model.h_prior = wrapped
-
-
-def follow(args, first_path: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Per step: share of streams whose belief class is their view's class, and the true class."""
-    cfg = EvalConfig(tasks=(args.task,), methods=(args.method,), particles=args.n, seed=args.seed,
-                     checkpoints=Path(args.models), world_models=Path(args.world_models) if args.world_models else None)
-    task = make_task(args.task)
-    lb = live_methods(cfg)(args.task, task)[args.method]
-    clf = stored_classifiers(cfg)(args.task)
-    flag = {"on": False}
-    observe_human = live.LiveBelief._observe_human
-    if first_path:
-        first_step_prior(lb.model, flag)
-
-    def streams_only(self, *a, **k):
-        flag["on"] = True
+    def observe_streams(*a, **k):
+        streams["on"] = True
         try:
-            return observe_human(self, *a, **k)
+            return observe_human(*a, **k)
         finally:
-            flag["on"] = False
+            streams["on"] = False
 
-    live.LiveBelief._observe_human = streams_only
+    lb.model.h_prior, lb._observe_human = h_prior, observe_streams
+
+
+def follow(task, lb, clf, args) -> tuple[np.ndarray, np.ndarray]:
+    """Per step: share of streams whose belief class is their view's class, and the true class."""
     views, truths = [], []
-    try:
-        for e in range(args.episodes):
-            records = run_world(task, episode_plan(args.task, e, args.seed))
-            lb.reset(seed=e)
-            v_row, t_row = [], []
-            for rec in records:
-                lb.observe(rec.arrays, human=task.human_stream_inputs(rec.step))
-                view = clf["ego"].predict(_images(lb.predict_human_view(rec.arrays["human_pose"]), EGO_IMAGE))
-                human = clf["world"].predict(_images(lb.predict_human_belief()))
-                v_row.append(np.mean(human == view))
-                t_row.append(np.mean(human == rec.step.truth.label))
-            views.append(v_row)
-            truths.append(t_row)
-    finally:
-        live.LiveBelief._observe_human = observe_human
-        task.close()
+    for e in range(args.episodes):
+        lb.reset(seed=e)
+        v_row, t_row = [], []
+        for rec in run_world(task, episode_plan(args.task, e, args.seed)):
+            _, views_img, _, human = _sample(task, lb, rec, clf, args.n, "task")  # as `evaluate` feeds it
+            v_row.append(np.mean(human == clf["ego"].predict(views_img)))
+            t_row.append(np.mean(human == rec.step.truth.label))
+        views.append(v_row)
+        truths.append(t_row)
     return np.mean(views, 0), np.mean(truths, 0)
 
 
@@ -97,10 +79,18 @@ def main() -> None:
     torch.set_num_threads(1)
     print(f"{args.task} {args.method}, {args.episodes} episodes (plans of seed {args.seed}), N = {args.n}: "
           "share of human streams whose belief class is ... per step")
+    cfg = EvalConfig(tasks=(args.task,), methods=(args.method,), particles=args.n, seed=args.seed,
+                     checkpoints=Path(args.models), world_models=Path(args.world_models) if args.world_models else None)
+    task = make_task(args.task)
+    lb = live_methods(cfg)(args.task, task)[args.method]
+    clf = stored_classifiers(cfg)(args.task)
     for label, first in (("as trained", False), ("first-step path", True)):
-        view, truth = follow(args, first)
+        if first:
+            use_first_step_path(lb)
+        view, truth = follow(task, lb, clf, args)
         print(f"{label:16s} their view's : " + " ".join(f"{x:5.2f}" for x in view) + f"   mean {view.mean():.2f}")
         print(f"{label:16s} the true     : " + " ".join(f"{x:5.2f}" for x in truth) + f"   mean {truth.mean():.2f}")
+    task.close()
 
 
 if __name__ == "__main__":

@@ -197,15 +197,22 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
     assert attempts[-1] == {"method": "baseline_s", "seed": 0, "classes_without_code": []}
 
 
+#: a one-epoch preset over 5 training episodes, batch 2 (method_batch varies per test)
+BATCH_PRESET = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, lr=1e-3, bf16=False)
+
+
+def _one_epoch(method: str, preset: TrainPreset, path) -> dict:
+    """One epoch of `method` on 5 training episodes of a small synthetic set (1 held out)."""
+    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
+    return train(method, ds, np.arange(5), np.arange(5, 6), TINY, preset, path, seed=0)
+
+
 def test_d_chi_trains_with_its_own_batch_and_records_it(tmp_path):
     """d_chi's batch in method_batch: its checkpoint counts steps and records settings by it,
     while a world model of the same preset keeps batch_size."""
-    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
-    preset = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, lr=1e-3, bf16=False,
-                          method_batch=(("perspective", 4),))
-    tr, va = np.arange(5), np.arange(5, 6)
-    world = train("baseline_d", ds, tr, va, TINY, preset, tmp_path / "w.pt", seed=0)
-    dchi = train("perspective", ds, tr, va, TINY, preset, tmp_path / "p.pt", seed=0)
+    preset = replace(BATCH_PRESET, method_batch=(("perspective", 4),))
+    world = _one_epoch("baseline_d", preset, tmp_path / "w.pt")
+    dchi = _one_epoch("perspective", preset, tmp_path / "p.pt")
     assert (world["step"], world["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
     assert (dchi["step"], dchi["preset"]["batch_size"]) == (2, 4)  # ceil(5 / 4)
     assert "pt_batch_size" not in dchi["preset"]
@@ -214,15 +221,12 @@ def test_d_chi_trains_with_its_own_batch_and_records_it(tmp_path):
 def test_a_world_model_named_in_method_batch_trains_with_that_batch(tmp_path):
     """method_batch overrides batch_size for the models it names only, and the run settings record
     the batch used, not the table (other models' checkpoints are not invalidated by it)."""
-    ds = make_dataset(episodes=6, T=3, size=32, seed=0)
-    plain = TrainPreset("test", 6, 3, epochs=1, pt_epochs=1, batch_size=2, lr=1e-3, bf16=False)
-    preset = replace(plain, method_batch=(("baseline_d", 5),))
-    tr, va = np.arange(5), np.arange(5, 6)
-    named = train("baseline_d", ds, tr, va, TINY, preset, tmp_path / "d.pt", seed=0)
-    other = train("baseline_s", ds, tr, va, TINY, preset, tmp_path / "s.pt", seed=0)
+    preset = replace(BATCH_PRESET, method_batch=(("baseline_d", 5),))
+    named = _one_epoch("baseline_d", preset, tmp_path / "d.pt")
+    other = _one_epoch("baseline_s", preset, tmp_path / "s.pt")
     assert (named["step"], named["preset"]["batch_size"]) == (1, 5)  # ceil(5 / 5)
     assert (other["step"], other["preset"]["batch_size"]) == (3, 2)  # ceil(5 / 2)
     assert "method_batch" not in other["preset"]
-    assert other["preset"] == train("baseline_s", ds, tr, va, TINY, plain, tmp_path / "s2.pt", seed=0)["preset"]
+    assert other["preset"] == _one_epoch("baseline_s", BATCH_PRESET, tmp_path / "s2.pt")["preset"]
     with pytest.raises(ValueError, match="method_batch names \\['leapt_gruu'\\]"):
-        replace(plain, method_batch=(("leapt_gruu", 8),))
+        replace(BATCH_PRESET, method_batch=(("leapt_gruu", 8),))
