@@ -11,7 +11,10 @@ The steps come from data/<task> when it was collected, else ``--episodes`` episo
 fp32 and with bf16 autocast. The last row is the baseline measured in the same run: the bf16 step
 with Baseline-D's single latent decoded, rendered and tracked N times, as before `LiveBelief`
 computed one copy for a deterministic model; timings here move 2x between runs, the ratio is the
-figure. The "copies" row is the step with the image conversions and activations as they were before
+figure. The "re-cast" row is the bf16 step as it was before `LiveBelief` held copies of the
+networks whose layer weights are stored in bf16 (autocast then cast every weight at every call) and
+before a deterministic model's one latent ran in fp32 (the same bits for the stochastic methods).
+The "copies" row is the step with the image conversions and activations as they were before
 they ran in place (the same values, more allocations).
 
 The "session" rows are the whole step of a study session (``study.session.participant.measure_step``:
@@ -107,6 +110,25 @@ def _before_session_changes():
     return undo
 
 
+def _recasting_weights():
+    """Patch in the live step as it was before the bf16 weight copies (the baseline of the
+    "PT bf16, re-cast" row): autocast casts every layer weight at every call, and a deterministic
+    model's one latent runs under autocast too. Returns an undo function."""
+    import leapt.live as live
+
+    saved = live.with_bf16_weights, LiveBelief.__init__
+
+    def init(self, *args, bf16: bool = False, **kwargs):
+        saved[1](self, *args, bf16=bf16, **kwargs)
+        self.bf16 = bf16
+
+    live.with_bf16_weights, LiveBelief.__init__ = (lambda module: module), init
+
+    def undo():
+        live.with_bf16_weights, LiveBelief.__init__ = saved
+    return undo
+
+
 def session_step(live: LiveBelief, step: dict, clf) -> None:
     """What a study session computes per method and step (study.session.participant.measure_step)."""
     live.observe(step)
@@ -136,8 +158,10 @@ def load(task: str, method: str, models: Path, specs):
     return build_module(method, specs, model_config(task)).eval()
 
 
-MODES = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, D x N", "PT bf16, copies", "session", "session, before")
-PATCHES = {"PT bf16, copies": _copying_conversions, "session, before": _before_session_changes}
+MODES = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, re-cast", "PT bf16, D x N", "PT bf16, copies",
+         "session", "session, before")
+PATCHES = {"PT bf16, copies": _copying_conversions, "session, before": _before_session_changes,
+           "PT bf16, re-cast": _recasting_weights}
 
 
 def time_mode(mode: str, models: dict, pt, ds, clf, args, per: dict, total: list) -> None:
@@ -148,7 +172,7 @@ def time_mode(mode: str, models: dict, pt, ds, clf, args, per: dict, total: list
         for e in range(args.episodes):
             lives = {m: LiveBelief(models[m], pt, n=args.n, seed=e, track_human=mode != "observe", bf16=bf16) for m in METHODS}
             if mode == "PT bf16, D x N":  # the baseline: Baseline-D's one latent computed N times, as before
-                lives["baseline_d"].m = args.n
+                lives["baseline_d"].m, lives["baseline_d"].bf16 = args.n, True  # N latents under autocast
                 lives["baseline_d"].reset()
             for t in range(ds.T):
                 step = {k: v[e, t] for k, v in ds.arrays.items()}
@@ -206,6 +230,10 @@ def main() -> None:
 
 def print_ratios(median: dict[str, float]) -> None:
     """Each row against its baseline measured in the same run (the figures this bench reports)."""
+    if {"observe+PT bf16", "PT bf16, re-cast"} <= median.keys():
+        print(f"ratio, the PT step / the same with every weight cast at every call and Baseline-D under "
+              f"autocast (before the bf16 weight copies), same run: "
+              f"{median['observe+PT bf16'] / median['PT bf16, re-cast']:.2f}")
     if {"observe+PT bf16", "PT bf16, D x N"} <= median.keys():
         print(f"ratio, the PT step (observe+PT bf16) / the same with Baseline-D computed N times, same run: "
               f"{median['observe+PT bf16'] / median['PT bf16, D x N']:.2f}")

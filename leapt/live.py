@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from leapt.models.base import WorldModel
+from leapt.nets import with_bf16_weights
 from leapt.perspective import PerspectiveModel
 from leapt.spec import by_role
 
@@ -33,13 +34,27 @@ class LiveBelief:
     """Causal belief state of one method over an episode (call :meth:`reset` between episodes).
 
     ``n`` particles; ``track_human`` runs belief PT in every step (needs d_chi and the human pose);
-    ``bf16`` autocasts the networks (faster convs on AMX CPUs, slightly different samples);
+    ``bf16`` autocasts the networks of a stochastic model (faster convs on CPUs with native bf16,
+    slightly different samples; a deterministic model's one latent stays fp32);
     ``resample_streams``: True, False, or a predicate over a step's arrays saying at which steps."""
 
     def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0,
                  track_human: bool = True, bf16: bool = False,
                  resample_streams: bool | Callable[[dict], bool] = False):
-        self.model, self.perspective, self.n, self.seed, self.bf16 = model.eval(), perspective, n, seed, bf16
+        self.n, self.seed = n, seed
+        model.eval()
+        if perspective is not None:
+            perspective.eval()
+        # A deterministic model's N particles are N copies of one latent: compute one, hand out N
+        # (Baseline-D decoded, rendered and tracked the same latent 32 times per step).
+        self.m = 1 if getattr(model, "deterministic", False) else n
+        # ... and that one latent runs in fp32: a batch of one is too small for bf16 to pay
+        # (bench/inference.py: Baseline-D's step was slower under autocast than without)
+        self.bf16 = bf16 and self.m > 1
+        # under autocast, copies whose layer weights are already the bf16 values autocast would
+        # cast them to at every call (the same bits, ~130 fewer casts per method and step)
+        self.model = with_bf16_weights(model) if self.bf16 else model
+        self.perspective = with_bf16_weights(perspective) if self.bf16 and perspective is not None else perspective
         # With a static hidden state (Fetch-Tool: the instruction never changes), a robot particle
         # whose discrete hypothesis h changes was a wrong hypothesis replaced by another: its
         # human stream is replaced by the stream of a particle that held the new hypothesis
@@ -47,11 +62,6 @@ class LiveBelief:
         # human who has seen particle i's world. Not at a step into which an action moved the
         # hidden state (a predicate over the step's arrays then says which steps are safe).
         self.resample_streams = resample_streams
-        # A deterministic model's N particles are N copies of one latent: compute one, hand out N
-        # (Baseline-D decoded, rendered and tracked the same latent 32 times per step).
-        self.m = 1 if getattr(model, "deterministic", False) else n
-        if perspective is not None:
-            perspective.eval()
         self.track_human = track_human and perspective is not None
         self.input_names = [s.name for s in model.input_specs]
         self.pose_names = [s.name for s in by_role(model.specs, "pose")]

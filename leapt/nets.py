@@ -7,6 +7,7 @@ channels_last (faster with bf16 autocast on this CPU).
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 
@@ -27,6 +28,28 @@ def native_bf16() -> bool:
         return forced == "1"
     probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
     return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
+
+
+#: The layers whose weights autocast casts to bf16 at every call (its lower-precision ops).
+_AUTOCAST_WEIGHT_LAYERS = (nn.Linear, nn.Conv2d, nn.ConvTranspose2d)
+
+
+def with_bf16_weights(module: nn.Module) -> nn.Module:
+    """An inference copy of ``module`` whose Linear and conv weights and biases are stored in bf16:
+    the values bf16 autocast casts them to, so under autocast it computes the same bits without
+    re-casting every weight at every call (a live step re-cast ~130 tensors per method). Only
+    those layers: the attention blocks' own projections, GRUs, norms and loose parameters keep
+    their dtype, and ``module`` itself is left as it is. Use it only under autocast: outside it
+    a bf16 layer fed fp32 raises."""
+    twin = copy.deepcopy(module)
+    # a decoder's folded input Linear and first transposed conv stay fp32: their fold is computed
+    # from the fp32 weights and rounded once, at the call (linear_then_transpose)
+    folded = {id(m) for d in twin.modules() if isinstance(d, ConvDecoder) for m in (d.inp, d.convs[0])}
+    for layer in twin.modules():
+        # exact types: not MultiheadAttention's out_proj, which its fused kernel reads beside fp32 weights
+        if type(layer) in _AUTOCAST_WEIGHT_LAYERS and id(layer) not in folded:
+            layer.to(torch.bfloat16)
+    return twin
 
 
 def mlp(in_dim: int, out_dim: int, hidden: int, layers: int = 2) -> nn.Sequential:

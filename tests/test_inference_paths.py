@@ -149,3 +149,59 @@ def test_classifier_predict_follows_training_and_repeated_batches(monkeypatch):
     np.testing.assert_array_equal(clf.predict(one), np.repeat(_plain_labels(clf, images[3:4]), 10))
     np.testing.assert_array_equal(clf.predict(np.asarray(one)), clf.predict(np.ascontiguousarray(one)))
     assert batches == [1, 1, 10]  # the stride-0 batches ran one image; the contiguous copy all ten
+
+
+def _live_outputs(live, ds) -> list[dict]:
+    """Every output of an episode's live steps: particles, y-hat, human views, human beliefs."""
+    out = []
+    for t in range(ds.T):
+        step = {k: v[0, t] for k, v in ds.arrays.items()}
+        out += [live.observe(step), live.sample_world(), live.predict_human_view(step["human_pose"]),
+                live.predict_human_belief()]
+    return out
+
+
+def _fp32_models(method: str):
+    """A small model and d_chi with fp32 weights that bf16 does not hold exactly, and their data."""
+    from synthetic import make_dataset
+
+    from leapt.models import ModelConfig, build_model
+    from leapt.perspective import PerspectiveModel
+
+    torch.set_num_threads(1)
+    ds = make_dataset(episodes=1, T=3, size=32, seed=1)
+    cfg = ModelConfig(channels=(8, 8, 16, 16), embed=32, hidden=32, s_dim=6, h_classes=8, heads=2, layers=1, max_len=8)
+    torch.manual_seed(0)
+    model, pt = build_model(method, ds.specs, cfg), PerspectiveModel(ds.specs, cfg)
+    assert any(not torch.equal(p, p.bfloat16().float()) for p in model.parameters())
+    return model, pt, ds
+
+
+def _assert_same(got: list[dict], want: list[dict]) -> None:
+    for a, b in zip(got, want, strict=True):
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("method", ["leapt_transformer", "leapt_gru", "baseline_s"])
+def test_bf16_weight_copies_give_the_autocast_bits(method, monkeypatch):
+    # a copy whose weights are rounded up front must compute what autocast computes when it
+    # rounds them at every call, the decoders' folds included
+    import leapt.live
+    from leapt.live import LiveBelief
+
+    model, pt, ds = _fp32_models(method)
+    copied = LiveBelief(model, pt, n=4, seed=2, bf16=True)
+    assert copied.model is not model and copied.model.y_dec["world_image"].convs[-1].weight.dtype == torch.bfloat16
+    assert all(p.dtype == torch.float32 for p in (*model.parameters(), *pt.parameters()))  # the originals untouched
+    got = _live_outputs(copied, ds)
+    monkeypatch.setattr(leapt.live, "with_bf16_weights", lambda module: module)
+    _assert_same(got, _live_outputs(LiveBelief(model, pt, n=4, seed=2, bf16=True), ds))
+
+
+def test_a_deterministic_model_runs_its_one_latent_in_fp32():
+    from leapt.live import LiveBelief
+
+    model, pt, ds = _fp32_models("baseline_d")
+    live = LiveBelief(model, pt, n=4, seed=2, bf16=True)
+    assert not live.bf16 and live.model is model
+    _assert_same(_live_outputs(live, ds), _live_outputs(LiveBelief(model, pt, n=4, seed=2, bf16=False), ds))
