@@ -1,6 +1,6 @@
 """Latency of one live step for all four methods together, N particles (SPEC §8: <= 50 ms at N=32).
 
-    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--models models/pilot]
+    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--models models/pilot] [--paired]
 
 Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
@@ -14,7 +14,8 @@ computed one copy for a deterministic model; timings here move 2x between runs, 
 figure. The "re-cast" row is the bf16 step as it was before `LiveBelief` held copies of the
 networks whose layer weights are stored in bf16 (autocast then cast every weight at every call) and
 before a deterministic model's one latent ran in fp32 (the same bits for the stochastic methods).
-The "copies" row is the step with the image conversions and activations as they were before
+`--paired` prints only that comparison, the two run in turn on every step (drift cancels; the
+median of the per-step ratios). The "copies" row is the step with the image conversions and activations as they were before
 they ran in place (the same values, more allocations).
 
 The "session" rows are the whole step of a study session (``study.session.participant.measure_step``:
@@ -195,6 +196,41 @@ def time_mode(mode: str, models: dict, pt, ds, clf, args, per: dict, total: list
             undo()
 
 
+def pt_step(lives: dict, step: dict) -> float:
+    """Seconds of one PT step (observe with the human streams, sample_world, predict_human_view)
+    of all four methods."""
+    t0 = time.perf_counter()
+    for live in lives.values():
+        live.observe(step)
+        live.sample_world()
+        live.predict_human_view(step["human_pose"])
+    return time.perf_counter() - t0
+
+
+def paired_recast_ratio(models: dict, pt, ds, args) -> None:
+    """The bf16 PT step with the weight copies against the same step re-casting the weights,
+    the two run in turn on every step (alternating which goes first), so that the machine's drift
+    hits both alike; prints the median of the per-step ratios."""
+    ratios = []
+    for _ in range(args.rounds):
+        for e in range(args.episodes):
+            copies = {m: LiveBelief(models[m], pt, n=args.n, seed=e, bf16=True) for m in METHODS}
+            undo = _recasting_weights()
+            try:
+                recast = {m: LiveBelief(models[m], pt, n=args.n, seed=e, bf16=True) for m in METHODS}
+            finally:
+                undo()
+            for t in range(ds.T):
+                step = {k: v[e, t] for k, v in ds.arrays.items()}
+                pair = (copies, recast) if (e + t) % 2 == 0 else (recast, copies)
+                first, second = pt_step(pair[0], step), pt_step(pair[1], step)
+                if t > 0:
+                    ratios.append(first / second if pair[0] is copies else second / first)
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    print(f"paired per-step ratio, the PT step (bf16) with the weight copies / re-casting every weight, "
+          f"the same steps in turn: {med:.3f} (IQR {q1:.3f}-{q3:.3f}, {len(ratios)} steps)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="fetch_tool")
@@ -206,6 +242,8 @@ def main() -> None:
     ap.add_argument("--models", "--ckpt", dest="models", default="models/pilot",
                     help="models folder: shipped (default models/pilot) or a raw checkpoints/ folder")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the CPU has 2 cores, shared)")
+    ap.add_argument("--paired", action="store_true",
+                    help="only the paired ratio of the bf16 weight copies against re-casting, step by step")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ds, src = dataset(args.task, args.episodes)
@@ -213,6 +251,8 @@ def main() -> None:
     ckpt = Path(args.models)
     pt = load(args.task, "perspective", ckpt, ds.specs)
     models = {m: load(args.task, m, ckpt, ds.specs) for m in METHODS}
+    if args.paired:
+        return paired_recast_ratio(models, pt, ds, args)
     clf = world_classifier(args.task, ckpt)
     modes = [m for m in args.modes if clf is not None or not m.startswith("session")]
     results = {mode: ({m: [] for m in METHODS}, []) for mode in modes}

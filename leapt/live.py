@@ -13,7 +13,7 @@ same seed gives the same particles.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 import numpy as np
 import torch
@@ -36,11 +36,12 @@ class LiveBelief:
     ``n`` particles; ``track_human`` runs belief PT in every step (needs d_chi and the human pose);
     ``bf16`` autocasts the networks of a stochastic model (faster convs on CPUs with native bf16,
     slightly different samples; a deterministic model's one latent stays fp32);
-    ``resample_streams``: True, False, or a predicate over a step's arrays saying at which steps."""
+    ``resample_streams``: True, False, or a predicate over a step's arrays saying at which steps;
+    ``stream_prior_restarts``: the steps at which the human streams' prior starts over."""
 
     def __init__(self, model: WorldModel, perspective: PerspectiveModel | None = None, n: int = 32, seed: int = 0,
                  track_human: bool = True, bf16: bool = False,
-                 resample_streams: bool | Callable[[dict], bool] = False):
+                 resample_streams: bool | Callable[[dict], bool] = False, stream_prior_restarts: Collection[int] = ()):
         self.n, self.seed = n, seed
         model.eval()
         if perspective is not None:
@@ -62,6 +63,10 @@ class LiveBelief:
         # human who has seen particle i's world. Not at a step into which an action moved the
         # hidden state (a predicate over the step's arrays then says which steps are safe).
         self.resample_streams = resample_streams
+        # The steps (t) at which the human streams' prior takes its first-step path, reading no
+        # previous latent, while their inference history is kept (the task decides: Table-Assembly
+        # at t = 1, where the streams' inputs are unlike any the prior was trained on).
+        self.stream_prior_restarts = frozenset(int(t) for t in stream_prior_restarts)
         self.track_human = track_human and perspective is not None
         self.input_names = [s.name for s in model.input_specs]
         self.pose_names = [s.name for s in by_role(model.specs, "pose")]
@@ -160,7 +165,7 @@ class LiveBelief:
             d = int(np.prod(human[k].shape[1:]))
             human[k] = pose[:, offset : offset + d].reshape(human[k].shape)
             offset += d
-        self.human = self.model.observe(self.human, human)
+        self.human = self.model.observe(self.human, human, first_step_prior=self.t in self.stream_prior_restarts)
 
     def _with_scene(self, worlds: dict[str, Tensor], n: int) -> dict[str, Tensor]:
         """d_chi's input: ``n`` decoded worlds and this step's scene state (the same for all)."""

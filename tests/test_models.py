@@ -238,6 +238,31 @@ def test_a_resampling_predicate_decides_per_step(ds, monkeypatch):
         assert len(calls) == max(0, t - 1)
 
 
+def test_a_first_step_prior_reads_no_previous_latent(ds):
+    model = build_model("leapt_gru", ds.specs, SMALL).eval()
+    step = {k: torch.as_tensor(v[0, :1]) for k, v in ds.arrays.items() if k in [s.name for s in model.input_specs]}
+    with torch.no_grad():
+        state = model.observe(model.init_belief(64, streams=1), step)
+        restarted = model.observe(state, step, first_step_prior=True)
+        want = model.observe(dict(state, prev=None), step)
+        carried = model.observe(state, step)
+    assert all(torch.equal(restarted["particles"][k], want["particles"][k]) for k in want["particles"])
+    assert not torch.equal(restarted["particles"]["h"], carried["particles"]["h"])  # the previous latent mattered
+
+
+def test_stream_prior_restarts_change_the_human_streams_at_their_steps_only(ds):
+    """The streams' prior starts over at t = 2: their h differs there and nowhere else (the prior
+    reads no h_{t-1}, so t = 3 is as before); the robot's particles never change."""
+    model, pt = build_model("leapt_gru", ds.specs, SMALL), PerspectiveModel(ds.specs, SMALL)
+    plain, restarted = (LiveBelief(model, pt, n=8, seed=0, stream_prior_restarts=r) for r in ((), (2,)))
+    for t in range(4):
+        step = {k: v[0, t] for k, v in ds.arrays.items()}
+        robot = [live.observe(step)["h"] for live in (plain, restarted)]
+        human = [live.human["particles"]["h"] for live in (plain, restarted)]
+        assert torch.equal(*robot)
+        assert torch.equal(*human) is (t != 2), t
+
+
 def test_select_streams_gathers_every_per_stream_state(ds):
     for method in ("leapt_gru", "leapt_transformer"):
         model = build_model(method, ds.specs, SMALL)

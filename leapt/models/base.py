@@ -100,9 +100,11 @@ class WorldModel(nn.Module):
         return {"inf": self.inference.init_state(streams), "prev": None, "msg_or": None, "n": n, "t": 0, "noise": {}}
 
     @torch.no_grad()
-    def observe(self, state: dict, inputs: dict[str, Tensor]) -> dict:
+    def observe(self, state: dict, inputs: dict[str, Tensor], first_step_prior: bool = False) -> dict:
         """Advance the belief by one step. ``inputs`` holds ``{name: [streams, *shape]}`` for the
-        input roles; returns the new state whose ``particles`` are ``[n, ...]`` latents."""
+        input roles; returns the new state whose ``particles`` are ``[n, ...]`` latents.
+        ``first_step_prior``: the prior reads no previous latent (its path at t = 0); the
+        inference network keeps its history."""
         e = self.encode_step(inputs)
         feat, inf = self.inference.step(e, state["inf"])
         n = state["n"]
@@ -114,7 +116,8 @@ class WorldModel(nn.Module):
         # sampling noise is drawn once per particle and episode and kept (`noise`): particle i is
         # the same hypothesis at every step, so belief-PT stream i follows one robot particle
         noise = dict(state.get("noise") or {})
-        particles = self._belief(feat, state["prev"], {"msg": msg, "msg_or": msg_or, "act": act, "noise": noise})
+        prev = None if first_step_prior else state["prev"]
+        particles = self._belief(feat, prev, {"msg": msg, "msg_or": msg_or, "act": act, "noise": noise})
         return {"inf": inf, "prev": particles, "msg_or": msg_or, "n": n, "t": state["t"] + 1, "particles": particles,
                 "noise": noise}
 

@@ -75,7 +75,8 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
                 if k.split(".")[0] in cfg.methods})
         make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
         return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles,
-                              resample_streams=task.stream_resampling()) for m in cfg.methods}
+                              resample_streams=task.stream_resampling(),
+                              stream_prior_restarts=task.stream_prior_restarts()) for m in cfg.methods}
 
     make.loaded = {}  # type: ignore[attr-defined]
     return make

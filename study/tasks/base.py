@@ -324,6 +324,11 @@ class Task(ABC):
         step's arrays that is true where no action moved it into that step."""
         return self.static_hidden_state
 
+    def stream_prior_restarts(self) -> tuple[int, ...]:
+        """The steps at which belief PT's human streams run their prior's first-step path (no
+        previous latent; `leapt.live.LiveBelief(stream_prior_restarts=...)`): none by default."""
+        return ()
+
     def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
         """Inference inputs that belief-PT human streams receive instead of the robot's.
 

@@ -71,10 +71,9 @@ class TableAssembly(Task):
     human_actions = ("idle", "move_left", "move_right", "move_up", "move_down")
     label_name = "d_bin"
     label_classes = BIN_CLASSES
-    # The human streams read the hole from their own (d_chi-rendered) low view; fed their own
-    # answers as well they were confidently wrong after the table moved (belief PT 2.44 / 2.17 for
-    # LEAPT-T / LEAPT-GRU with the dialogue, 1.53 / 1.13 without; docs/MODELS.md): in training a
-    # low near-side view never comes with informative answers (the high human cannot see).
+    # The human streams read the hole from their own (d_chi-rendered) low view; with their own
+    # answers too they were confidently wrong after a table move (belief PT 2.44 / 2.17 for LEAPT-T
+    # / LEAPT-GRU, 1.53 / 1.13 without; docs/MODELS.md): no low view has answers in training.
     streams_hear_dialogue = False
 
     def worldbody_xml(self) -> str:
@@ -349,6 +348,12 @@ class TableAssembly(Task):
         hypothesis (chosen on the validation plans, docs/RESULTS.md)."""
         moves = [self.robot_actions.index(a) for a in ("table_left", "table_right")]
         return lambda arrays: not any(np.asarray(arrays["prev_action"])[i] > 0.5 for i in moves)
+
+    def stream_prior_restarts(self) -> tuple[int, ...]:
+        """t = 1: two views of the hole after an idle first step, a pair the robot in the human's
+        seat never made in training (it moves from t = 0); chosen on the validation plans
+        (docs/RESULTS.md: streams holding their view's class at t = 1, 0.57 against 0.89)."""
+        return (1,)
 
     def test_actor(self, plan: TestPlan):
         return self.session_policy().act  # the robot of the study sessions
