@@ -7,7 +7,8 @@ Runs the evaluation's test episodes (`study.evaluation.plans.episode_plan`, defa
 the validation plans, neither training nor test episodes) and prints, per step, the share of
 human streams whose belief sample (world classifier on ``predict_human_belief``) has the class
 their d_chi view shows (ego classifier on ``predict_human_view``), and the share with the true
-class. Two rows per LEAPT method: the model as it is, and the same streams with the h prior's
+class. Two rows per LEAPT method: the model as it is, with the task's stream rules (so in
+Table-Assembly its t = 1 is the restart's first-step path), and the same streams with the h prior's
 first-step path at every step (s_{t-1} = 0 and the first-step flag; the robot's own belief is
 unchanged). If the second row follows the views where the first does not, the miss is in
 p(h_t | ...) after the first step, not in d_chi or in the streams' history.
