@@ -66,6 +66,25 @@ def test_table_policy_moves_toward_the_hole_and_pushes_when_aligned():
     assert run(p, ["nothing", "right_large", "cannot_see"])[2] == ("idle", "where")
 
 
+def test_table_policy_asks_again_after_a_push_that_did_not_seat():
+    def step(message: str, assembled: bool):
+        return SimpleNamespace(message=message, truth=SimpleNamespace(state={"assembled": assembled}))
+
+    p = TableAssemblyPolicy()
+    p.reset()
+    assert p.act(step("nothing", False)) == ("idle", "where")
+    assert p.act(step("aligned", False)) == ("push_down", "none")
+    # not seated: the hole is not under the peg, so the robot asks where it is and moves there
+    assert p.act(step("none", False)) == ("idle", "where")
+    assert 0 not in p.possible
+    assert p.act(step("right_medium", False)) == ("table_right", "where")
+    # a seated table ends the dialogue
+    p.reset()
+    p.act(step("nothing", False))
+    p.act(step("aligned", False))
+    assert p.act(step("none", True)) == ("idle", "none")
+
+
 def test_make_policy_checks_its_parameters():
     task = make_task("fetch_tool")
     assert make_policy(task, order=["type", "colour"]).order == ("type", "colour")

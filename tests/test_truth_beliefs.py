@@ -155,6 +155,23 @@ def test_table_push_down_seats_only_when_aligned(table):
     assert table.step("push_down").truth.state["assembled"]
 
 
+def test_table_failed_push_rules_out_the_hole_under_the_peg(table):
+    table.reset(0, hole=9, table_x=0.0, human=(0.0, 1.3), robot=(0.0, 1.3))
+    # a coarse "right_small" the robot reads as d = 0.04; it moves there and pushes
+    table.step("table_right", "where", "right_small")  # hole 0.04 believed; table now 0.04
+    step = table.step("push_down")
+    assert not step.truth.state["assembled"]
+    fine = dict(zip(np.round(step.truth.fine["d_values"], 2), step.truth.fine["robot"], strict=True))
+    assert fine[0.0] == 0.0  # the hole is not under the peg
+    # the answer it cannot explain is dropped: every other hole is possible again, uniformly
+    assert sum(v > 0 for v in fine.values()) == len(HOLE_VALUES) - 1
+    np.testing.assert_allclose(sorted(set(np.round([v for v in fine.values() if v > 0], 12))),
+                               [1 / (len(HOLE_VALUES) - 1)])
+    # a later answer then locates it
+    step = table.step("idle", "where", "right_medium")
+    np.testing.assert_allclose(step.truth.robot_belief, bins([0.08, 0.12]), atol=1e-12)
+
+
 # ---- False-Belief -----------------------------------------------------------------------------
 @pytest.mark.parametrize("switched", [False, True])
 def test_false_belief_human_keeps_what_they_saw(boxes, switched):

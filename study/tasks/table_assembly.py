@@ -31,6 +31,7 @@ from study.tasks.table_assembly_scene import (
     TABLE_Z,
     d_bin,
     marker_x,
+    table_pairs,
     vocabulary,
 )
 
@@ -187,11 +188,20 @@ class TableAssembly(Task):
             self.table_x = float(np.clip(round(self.table_x + step, 4), -TABLE_LIMIT, TABLE_LIMIT))
         elif robot_action == "push_down":
             self.assembled = self.assembled or abs(self.d) < 1e-6
+            if not self.assembled:
+                self._learn_failed_push()
         elif robot_action.startswith("move_"):
             self._move("robot", robot_action)
         if self.human_moves:
             self._move("human", self.human_actions[self.rng.integers(len(self.human_actions))])
         self._place()
+
+    def _learn_failed_push(self) -> None:
+        """The robot holds the table and sees it not seat: the hole is not under the peg. Like a
+        contradicting answer, a failed push the belief cannot explain leaves only what it says."""
+        off_peg = np.abs(HOLE_VALUES - self.table_x) > 1e-6
+        mask = self.robot_hole & off_peg
+        self.robot_hole = mask if mask.any() else off_peg
 
     def _move(self, agent: str, action: str) -> None:
         dx = {"move_left": -MOVE, "move_right": MOVE}.get(action, 0.0)
@@ -371,7 +381,7 @@ class TableAssembly(Task):
 
     def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
         if not _TABLE_PAIRS:
-            _TABLE_PAIRS.update(_table_pairs())
+            _TABLE_PAIRS.update(table_pairs())
         hole, table_x = _TABLE_PAIRS[k][int(rng.integers(len(_TABLE_PAIRS[k])))]
         robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
         # Ego: low seats, where the human may see under the table; visibility is then measured.
@@ -385,16 +395,6 @@ class TableAssembly(Task):
             return step.images["world"]
         # d needs both ends: the socket (the task's "can see") and the peg above it.
         return step.images["human"] if step.truth.visible["human"] and self.sees("human", ("peg",)) else None
-
-
-def _table_pairs() -> dict[int, list[tuple[int, float]]]:
-    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
-    n = int(round(TABLE_LIMIT / GRID))
-    pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
-    for h, hx in enumerate(HOLE_VALUES):
-        for tx in np.round(np.arange(-n, n + 1) * GRID, 4):
-            pairs[BIN_CLASSES.index(d_bin(round(float(hx) - float(tx), 4)))].append((h, float(tx)))
-    return pairs
 
 
 _TABLE_PAIRS: dict[int, list[tuple[int, float]]] = {}  # built on first use

@@ -20,6 +20,13 @@ def answer_values(answer: str) -> set[int] | None:
     return {k for k in range(-K_MAX, K_MAX + 1) if d_bin(round(k * GRID, 4)) == answer}
 
 
+def _seated(step: HasMessage) -> bool | None:
+    """Whether the robot sees its table seated (it drops in the robot's own view); None where the
+    step does not say (a bare message)."""
+    truth = getattr(step, "truth", None)
+    return None if truth is None else bool(truth.state["assembled"])
+
+
 class TableAssemblyPolicy(RobotPolicy):
     """Ask "where" each step; move the table one 0.04 step toward the hole; push down when aligned.
 
@@ -39,7 +46,11 @@ class TableAssemblyPolicy(RobotPolicy):
 
     def act(self, step: HasMessage) -> tuple[str, str]:
         if self.pushed:
-            return "idle", NONE
+            if _seated(step) is not False:
+                return "idle", NONE
+            # the push did not seat the table: the hole is elsewhere, so ask again
+            self.pushed = False
+            self.possible = {k for k in self.possible if k != 0}
         heard = answer_values(step.message)
         if heard is not None:
             # the answer described the world before our last move

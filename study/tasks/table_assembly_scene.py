@@ -67,3 +67,13 @@ def vocabulary() -> Vocab:
         # Coarser: a person may only say the hole is off to one side, i.e. the smallest bin.
         coarser={f"{s}_{m}": (f"{s}_small",) for s in ("left", "right") for m in ("medium", "large")},
     )
+
+
+def table_pairs() -> dict[int, list[tuple[int, float]]]:
+    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
+    n = int(round(TABLE_LIMIT / GRID))
+    pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
+    for h, hx in enumerate(HOLE_VALUES):
+        for tx in np.round(np.arange(-n, n + 1) * GRID, 4):
+            pairs[BIN_CLASSES.index(d_bin(round(float(hx) - float(tx), 4)))].append((h, float(tx)))
+    return pairs
