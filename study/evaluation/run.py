@@ -74,9 +74,8 @@ def live_methods(cfg: EvalConfig) -> MethodFactory:
                 EvalConfig(tasks=(task_name,), checkpoints=cfg.world_models))[task_name].items()
                 if k.split(".")[0] in cfg.methods})
         make.loaded[task_name] = {"sha256": models.checksums, "mtime_at_load": times}  # type: ignore[attr-defined]
-        return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles,
-                              resample_streams=task.stream_resampling(),
-                              stream_prior_restarts=task.stream_prior_restarts()) for m in cfg.methods}
+        return {m: LiveBelief(models.models[m], models.perspective, n=cfg.particles, **task.stream_rules())
+                for m in cfg.methods}
 
     make.loaded = {}  # type: ignore[attr-defined]
     return make

@@ -164,8 +164,7 @@ def run_task(run: Run, task_name: str) -> None:
         # emulated); deterministic on one thread either way, and named in session.json
         bf16 = native_bf16() if job.bf16 is None else job.bf16
         lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=bf16,
-                               resample_streams=task.stream_resampling(),
-                               stream_prior_restarts=task.stream_prior_restarts())
+                               **task.stream_rules())
                  for m in protocol.methods}
         # the query design (study.session.query_policy): policy conditions x episodes, the human's
         # pose; without one: the task's scripted policy over the protocol's episodes, as always

@@ -329,6 +329,10 @@ class Task(ABC):
         previous latent; `leapt.live.LiveBelief(stream_prior_restarts=...)`): none by default."""
         return ()
 
+    def stream_rules(self) -> dict[str, Any]:
+        """Belief PT's human-stream rules as `leapt.live.LiveBelief` keywords (sessions, evaluation)."""
+        return {"resample_streams": self.stream_resampling(), "stream_prior_restarts": self.stream_prior_restarts()}
+
     def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
         """Inference inputs that belief-PT human streams receive instead of the robot's.
 

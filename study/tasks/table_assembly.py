@@ -172,10 +172,14 @@ class TableAssembly(Task):
         if answer in ("nothing", "cannot_see"):
             return
         self.answers.append(answer)
-        told = self.consistent_holes(answer, self.table_x)
+        self._learn(self.consistent_holes(answer, self.table_x))
+
+    def _learn(self, told: np.ndarray) -> None:
+        """Intersect the robot's belief with the hole positions `told` allows. Evidence may
+        contradict the belief (a participant contradicting themselves, a push that fails where the
+        belief said it would seat): the robot then trusts the latest. Evidence no hole position
+        fits is ignored: nothing can be learnt from it."""
         mask = self.robot_hole & told
-        # A participant may contradict themselves (the robot then trusts the latest answer) or
-        # give an answer no hole position fits (then it is ignored: nothing can be learnt from it).
         if mask.any():
             self.robot_hole = mask
         elif told.any():
@@ -188,20 +192,13 @@ class TableAssembly(Task):
             self.table_x = float(np.clip(round(self.table_x + step, 4), -TABLE_LIMIT, TABLE_LIMIT))
         elif robot_action == "push_down":
             self.assembled = self.assembled or abs(self.d) < 1e-6
-            if not self.assembled:
-                self._learn_failed_push()
+            if not self.assembled:  # the robot feels it not drop: the hole is not under the peg
+                self._learn(np.abs(HOLE_VALUES - self.table_x) > 1e-6)
         elif robot_action.startswith("move_"):
             self._move("robot", robot_action)
         if self.human_moves:
             self._move("human", self.human_actions[self.rng.integers(len(self.human_actions))])
         self._place()
-
-    def _learn_failed_push(self) -> None:
-        """The robot holds the table and sees it not seat: the hole is not under the peg. Like a
-        contradicting answer, a failed push the belief cannot explain leaves only what it says."""
-        off_peg = np.abs(HOLE_VALUES - self.table_x) > 1e-6
-        mask = self.robot_hole & off_peg
-        self.robot_hole = mask if mask.any() else off_peg
 
     def _move(self, agent: str, action: str) -> None:
         dx = {"move_left": -MOVE, "move_right": MOVE}.get(action, 0.0)
@@ -380,9 +377,8 @@ class TableAssembly(Task):
     classifier_settings = {"n_train_per_class": 400, "epochs": 30}
 
     def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-        if not _TABLE_PAIRS:
-            _TABLE_PAIRS.update(table_pairs())
-        hole, table_x = _TABLE_PAIRS[k][int(rng.integers(len(_TABLE_PAIRS[k])))]
+        pairs = table_pairs()[k]
+        hole, table_x = pairs[int(rng.integers(len(pairs)))]
         robot = (rng.uniform(*AGENT_X_RANGE), rng.uniform(*AGENT_Z_RANGE))
         # Ego: low seats, where the human may see under the table; visibility is then measured.
         z_hi = 0.8 if view == "ego" else AGENT_Z_RANGE[1]
@@ -395,6 +391,3 @@ class TableAssembly(Task):
             return step.images["world"]
         # d needs both ends: the socket (the task's "can see") and the peg above it.
         return step.images["human"] if step.truth.visible["human"] and self.sees("human", ("peg",)) else None
-
-
-_TABLE_PAIRS: dict[int, list[tuple[int, float]]] = {}  # built on first use

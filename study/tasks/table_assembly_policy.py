@@ -33,7 +33,7 @@ class TableAssemblyPolicy(RobotPolicy):
     The robot keeps the set of grid offsets consistent with the latest answer, shifted by its own
     moves since the query was asked. It moves while every offset lies on one side, pushes down
     once the only offset is 0, and idles (asking again) when it cannot tell or the participant
-    cannot see. After pushing down it idles.
+    cannot see. After pushing down it idles, or asks again if the table did not seat.
     """
 
     def __init__(self) -> None:
@@ -48,9 +48,10 @@ class TableAssemblyPolicy(RobotPolicy):
         if self.pushed:
             if _seated(step) is not False:
                 return "idle", NONE
-            # the push did not seat the table: the hole is elsewhere, so ask again
+            # the push (at the one offset believed, 0) did not seat the table: the hole is
+            # anywhere else, as the task's truth says, so ask again
             self.pushed = False
-            self.possible = {k for k in self.possible if k != 0}
+            self.possible = set(range(-K_MAX, K_MAX + 1)) - {0}
         heard = answer_values(step.message)
         if heard is not None:
             # the answer described the world before our last move

@@ -3,6 +3,8 @@ bins of d = hole_x - table_x, the task-complete view's markers and the dialogue'
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from study.tasks.vocab import Vocab
@@ -69,8 +71,10 @@ def vocabulary() -> Vocab:
     )
 
 
+@functools.cache
 def table_pairs() -> dict[int, list[tuple[int, float]]]:
-    """(hole index, table_x) grid pairs grouped by the bin of d they produce."""
+    """(hole index, table_x) grid pairs grouped by the bin of d they produce (built once; read
+    only)."""
     n = int(round(TABLE_LIMIT / GRID))
     pairs: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(BIN_CLASSES))}
     for h, hx in enumerate(HOLE_VALUES):
