@@ -23,7 +23,7 @@ import pytest
 from study.cli import main
 from study.errors import UserError
 from study.recording.verify import verify_recording
-from study.session.executors import NODE_IP_ENV, driver_address, ray_installed
+from study.session.executors import driver_address, ray_installed
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"
@@ -251,16 +251,14 @@ def test_worker_gets_only_the_model_files_it_needs(ckpt, local, tmp_path):
     shutil.rmtree(copy)
 
 
-def test_a_driver_never_binds_an_address_nobody_chose(monkeypatch):
-    """Local or loopback clusters: the driver binds 127.0.0.1. A cluster elsewhere: only the
-    address given in LEAPT_RAY_NODE_IP, and without it one sentence (no Ray needed)."""
-    monkeypatch.delenv(NODE_IP_ENV, raising=False)
+def test_a_driver_binds_only_loopback(monkeypatch):
+    """Local or loopback clusters: the driver binds 127.0.0.1. A cluster elsewhere: one sentence
+    before Ray starts, whatever the environment says (no Ray needed)."""
     for address in (None, "127.0.0.1:6379", "localhost:6379", "auto", "ray://[::1]:10001"):
         assert driver_address(address) == "127.0.0.1", address
-    with pytest.raises(UserError, match=f"set {NODE_IP_ENV} to this machine's address"):
+    for address in ("10.1.2.3:6379", "ray://head.example:10001"):
+        with pytest.raises(UserError, match="binds Ray only to 127.0.0.1"):
+            driver_address(address)
+    monkeypatch.setenv("LEAPT_RAY_NODE_IP", "10.1.2.4")  # the old escape hatch binds nothing now
+    with pytest.raises(UserError, match="--address auto"):
         driver_address("10.1.2.3:6379")
-    monkeypatch.setenv(NODE_IP_ENV, "host.example")
-    with pytest.raises(UserError, match="is not an IP address"):
-        driver_address("10.1.2.3:6379")
-    monkeypatch.setenv(NODE_IP_ENV, "10.1.2.4")
-    assert driver_address("10.1.2.3:6379") == "10.1.2.4"

@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where participants run: local (a process pool of --jobs workers, the default) or "
                    "ray (one Ray task per participant; needs `pip install -e '.[cluster]'`, docs/SCALE.md)")
     p.add_argument("--address", default=None, metavar="ADDR",
-                   help="with --executor ray: the Ray cluster to run on, e.g. 127.0.0.1:6379 or auto "
+                   help="with --executor ray: a Ray cluster on this machine's loopback, e.g. 127.0.0.1:6379 or auto "
                    "(default: start a local cluster of --jobs CPUs on 127.0.0.1 for this run)")
     live = p.add_mutually_exclusive_group()
     live.add_argument("--viewer", action="store_true",

@@ -50,9 +50,6 @@ LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 #: Test hook: a path `<dir>/<participant id>.crashed`; the first task of that participant creates
 #: the file and kills its worker process (a lost worker that Ray must retry).
 FAIL_ONCE_ENV = "LEAPT_RAY_FAIL_ONCE"
-#: The address this driver binds to when it joins a cluster on another machine (it binds 127.0.0.1
-#: otherwise); there is no default, so a driver never listens on an address nobody chose.
-NODE_IP_ENV = "LEAPT_RAY_NODE_IP"
 #: Environment variables the driver passes on to the workers (rendering backend and the hook).
 WORKER_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM", FAIL_ONCE_ENV)
 
@@ -224,20 +221,13 @@ def import_ray(address: str | None) -> Any:
 
 
 def driver_address(address: str | None) -> str:
-    """The address the driver binds: 127.0.0.1 for a local cluster or one on this machine; for a
-    cluster elsewhere the one the user names in LEAPT_RAY_NODE_IP (the cluster must reach it)."""
-    if is_loopback(address):
-        return "127.0.0.1"
-    node_ip = os.environ.get(NODE_IP_ENV, "").strip()
-    if not node_ip:
-        raise UserError(f"--address {address} is a cluster on another machine; set {NODE_IP_ENV} to this "
-                        "machine's address on that cluster's network (the driver binds only to it; docs/SCALE.md)")
-    try:
-        ipaddress.ip_address(node_ip)
-    except ValueError:
-        raise UserError(f"{NODE_IP_ENV}={node_ip!r} is not an IP address; give this machine's address on the "
-                        "cluster's network, e.g. 10.0.0.5") from None
-    return node_ip
+    """The address the driver binds: always 127.0.0.1, so it joins only a local cluster or one on
+    this machine's loopback; a cluster on another machine stops here with one sentence."""
+    if not is_loopback(address):
+        raise UserError(f"--address {address} is a cluster on another machine, and this harness binds Ray only to "
+                        "127.0.0.1; start a cluster here (`ray start --head --node-ip-address=127.0.0.1`) and pass "
+                        "--address auto, or leave --address out for a local one (docs/SCALE.md)")
+    return "127.0.0.1"
 
 
 def connect(ray: Any, address: str | None, cpus: int) -> bool:
@@ -248,15 +238,13 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
     env = {k: os.environ[k] for k in WORKER_ENV if k in os.environ}
     env.setdefault("MUJOCO_GL", "egl")
     common: dict[str, Any] = {"logging_level": logging.WARNING, "runtime_env": {"env_vars": env}}
-    node_ip = driver_address(address)
+    driver_address(address)  # a cluster elsewhere stops here, before Ray starts anything
     try:
         if address is None:
             # "local": always a new cluster, never one that `ray start` left on this machine
             ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=cpus, **common)
         else:
-            # node_ip is 127.0.0.1 for every cluster on this machine (driver_address); only a
-            # cluster elsewhere gets the address the user names for this machine on its network
-            ray.init(address=address, _node_ip_address=node_ip, **common)
+            ray.init(address=address, _node_ip_address="127.0.0.1", **common)
     except (ConnectionError, RuntimeError, ValueError) as err:
         where = "a local Ray cluster" if address is None else f"the Ray cluster at --address {address}"
         raise UserError(f"cannot start or reach {where} ({str(err).splitlines()[0] if str(err) else type(err).__name__}); "
