@@ -1,14 +1,14 @@
 """The shape and loss weights of a world model (:class:`ModelConfig`), and which settings each
-method reads: plain data, so that code which only names a task's settings needs no torch."""
+method reads (its entry in the method registry, `leapt.methods`): plain data, so that code which
+only names a task's settings needs no torch."""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
-#: The four methods, named once: the library builds them (`leapt.models.build_model`), the study
-#: shows them (`study.names`).
-METHODS: tuple[str, ...] = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
-PERSPECTIVE = "perspective"  #: the name of the d_chi model beside them
+from leapt.methods import METHODS, PERSPECTIVE, reads
+
+__all__ = ["METHODS", "PERSPECTIVE", "ModelConfig", "config_diff", "config_read"]
 
 
 @dataclass
@@ -57,28 +57,18 @@ class ModelConfig:
         return ModelConfig(**d)
 
 
-#: Settings that only LEAPT's h part reads, and one only Baseline-S reads: a change to them
-#: leaves the other methods' trained models (and d_chi) current.
-LEAPT_ONLY = ("h_groups", "h_classes", "unimix", "h_kl_dyn", "h_kl_rep", "h_rep_free", "entropy_bonus",
-              "confidence_bonus", "y_detach_s", "prior_prev_h", "h_prev_dropout", "prior_feat", "prior_prev_s")
-BASELINE_S_ONLY = ("y_drop",)
-
-
 def config_read(method: str, d: dict) -> dict:
-    """The settings of config dict ``d`` that ``method`` (a world model or ``perspective``) reads,
-    with fields added since ``d`` was written filled in at their defaults (a model made before a
-    field existed was built as its default says). A dict that is not a config comes back as is,
-    for the caller to report as different."""
+    """The settings of config dict ``d`` that ``method`` (a world model or ``perspective``) reads
+    (`leapt.methods.reads`: a change to any other leaves its trained models current), with fields
+    added since ``d`` was written filled in at their defaults (a model made before a field existed
+    was built as its default says). A dict that is not a config comes back as is, for the caller
+    to report as different."""
     try:
         full = ModelConfig.from_dict(d).to_dict()
     except (TypeError, ValueError):
         return d
-    skip = set()
-    if not method.startswith("leapt_"):
-        skip.update(LEAPT_ONLY)
-    if method != "baseline_s":
-        skip.update(BASELINE_S_ONLY)
-    return {k: v for k, v in full.items() if k not in skip}
+    read = set(reads(method))
+    return {k: v for k, v in full.items() if k in read}
 
 
 def config_diff(method: str, have: dict, want: dict) -> list[str]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-from leapt.config import METHODS
+from leapt.methods import TRAINABLE
 
 PRESETS: tuple[str, ...] = ("pilot", "paper")
 
@@ -38,7 +38,7 @@ class TrainPreset:
 
     def __post_init__(self) -> None:
         # a misspelt name would otherwise train silently with batch_size
-        models = [*METHODS, "perspective"]
+        models = list(TRAINABLE)
         unknown = [m for m, _ in self.method_batch if m not in models]
         if unknown:
             raise ValueError(f"preset {self.name!r}: method_batch names {unknown}; expected some of {models}")

@@ -14,7 +14,6 @@ import os
 import pickle
 import re
 import reprlib
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -27,14 +26,16 @@ from torch import nn
 import leapt
 from leapt.data import EpisodeBatches, check_specs, roles_read, to_batch
 from leapt.dataset_io import Dataset, arrays_checksum
-from leapt.models import METHODS, ModelConfig, build_model
+from leapt.methods import PERSPECTIVE, TRAINABLE
+from leapt.models import ModelConfig, build_model
 from leapt.nets import native_bf16
 from leapt.perspective import PerspectiveModel
 from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
+from leapt.version import code_version
 
 CHECKPOINT_FORMAT = 1
-MODULES: tuple[str, ...] = (*METHODS, "perspective")  #: what a checkpoint can hold
+MODULES = TRAINABLE  #: what a checkpoint can hold: the registry's methods and d_chi
 
 
 class CheckpointError(ValueError):
@@ -90,16 +91,6 @@ def _kind(value: object) -> str:
     return f"{'an' if name[0] in 'aeiou' else 'a'} {name} ({shown})"
 
 
-def code_version() -> str:
-    """``leapt.__version__`` plus the git commit when known (informational; only the version is checked)."""
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).parent)
-        sha = rev.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        sha = ""
-    return f"{leapt.__version__}+g{sha}" if sha else leapt.__version__
-
-
 def content_checksum(state_dict: dict[str, torch.Tensor]) -> str:
     """sha256 over parameter names, dtypes, shapes and bytes, in name order (0-d tensors included):
     the one checksum of weights, for training checkpoints, shipped models and classifiers."""
@@ -113,7 +104,7 @@ def content_checksum(state_dict: dict[str, torch.Tensor]) -> str:
 
 def build_module(method: str, specs: list[ModalitySpec], cfg: ModelConfig) -> nn.Module:
     """A world model of ``method`` or, for ``perspective``, the d_chi model."""
-    if method == "perspective":
+    if method == PERSPECTIVE:
         return PerspectiveModel(specs, cfg)
     return build_model(method, specs, cfg)
 

@@ -46,11 +46,13 @@ class SessionManifest:
     created: str
     protocol: dict = field(default_factory=dict)  #: the protocol file's tables, as read
     particles: int = 0
-    seed: int = 0
+    seed: int = 0  #: the methods' sampling seed the rows used: the protocol's study.seed or --seed
+    overrides: dict = field(default_factory=dict)  #: the command-line options that change rows, as given
     counterbalance: str = "latin_square"
     measures: list[str] = field(default_factory=list)
     model_preset: str = "pilot"
     checkpoints: dict = field(default_factory=dict)  #: per task, the weights' checksums
+    model_files: dict = field(default_factory=dict)  #: sha256 of every model file read, by path in --models
     record: str = "full"
     autocast: str = "bf16"  #: the live beliefs' arithmetic; sessions before the field always autocast
     design: dict = field(default_factory=dict)  #: a query design's entries (empty without one)
@@ -60,8 +62,8 @@ class SessionManifest:
         d = asdict(self)
         design = d.pop("design")
         order = ("study", "protocol_file", "protocol_sha256", "protocol", "code_version", "tasks", "methods",
-                 "episodes_per_task", "particles", "seed", "counterbalance", "dv", "measures", "model_preset",
-                 "checkpoints", "participants", "record", "autocast", "created")
+                 "episodes_per_task", "particles", "seed", "overrides", "counterbalance", "dv", "measures",
+                 "model_preset", "checkpoints", "model_files", "participants", "record", "autocast", "created")
         return {**{k: d[k] for k in order}, **design}
 
     def write(self, folder: Path) -> Path:

@@ -10,7 +10,10 @@ table          columns
 session        study, participant, task, method, episode, step, measure, value, the step's
                dialogue (query, answer, honest_answer, response_time) and, with a query
                design, condition and human_pose (`session_fields`)
-evaluation     task, condition, method, episode, step, measure, value (`EVALUATION_FIELDS`)
+trials         one row per exchange (the robot asked, the participant answered): who, where,
+               the query, answer and honest answer, whether they agree, the response time and
+               whether it was practice (`TRIAL_FIELDS`); `sidecar` describes its columns
+evaluation     task, condition, hidden, method, episode, step, measure, value (`EVALUATION_FIELDS`)
 dialogue       what `leapt-study record` writes per answered step (`DIALOGUE_LOG_FIELDS`)
 =============  ==========================================================================
 
@@ -32,11 +35,12 @@ from study import outputs
 
 @dataclass(frozen=True)
 class Column:
-    """One variable of the results tables."""
+    """One variable of the results tables: its name, type, meaning and unit (None: none)."""
 
     name: str
     dtype: type
     meaning: str
+    unit: str | None = None
 
 
 COLUMNS: dict[str, Column] = {c.name: c for c in (
@@ -45,6 +49,7 @@ COLUMNS: dict[str, Column] = {c.name: c for c in (
     Column("task", str, "the task (study.tasks registry name)"),
     Column("condition", str, "the robot-policy condition of a query design, or the evaluation's test condition"),
     Column("human_pose", str, "the human's named pose of a query design ('default' without one)"),
+    Column("hidden", str, "the evaluation episode's hidden state (its cell of the task's balanced test block)"),
     Column("method", str, "the belief model (or 'robot' for the robot's behaviour, 'bayes_limit' for the exact sampler)"),
     Column("episode", int, "episode index within the participant's task (or the evaluation's episode)"),
     Column("step", int, "time step t of the episode (0: the reset step)"),
@@ -53,8 +58,10 @@ COLUMNS: dict[str, Column] = {c.name: c for c in (
     Column("query", str, "the robot's query that led to this step (empty: none asked)"),
     Column("answer", str, "the answer the participant gave"),
     Column("honest_answer", str, "the answer a Bayes-rational participant in that seat would give"),
-    Column("response_time", float, "the participant's response time, seconds"),
+    Column("response_time", float, "the participant's response time", "s"),
     Column("robot_action", str, "the robot's action in the step"),
+    Column("agree", bool, "whether the answer equals the honest answer"),
+    Column("practice", bool, "whether the exchange belongs to a practice episode (not analysed)"),
 )}
 
 SESSION_FIELDS = ("study", "participant", "task", "method", "episode", "step", "measure", "value")
@@ -62,17 +69,39 @@ SESSION_FIELDS = ("study", "participant", "task", "method", "episode", "step", "
 #: can relate a KL to a wrong or coarse answer
 DIALOGUE_FIELDS = ("query", "answer", "honest_answer", "response_time")
 DESIGN_FIELDS = ("condition", "human_pose")  # a protocol with a query design adds these
-EVALUATION_FIELDS = ("task", "condition", "method", "episode", "step", "measure", "value")
+EVALUATION_FIELDS = ("task", "condition", "hidden", "method", "episode", "step", "measure", "value")
 DIALOGUE_LOG_FIELDS = ("participant", "task", "episode", "step", "query", "answer", "response_time",
                        "honest_answer", "robot_action")
+#: trials.csv: one row per exchange of a session (steps where the robot asked nothing have none)
+TRIAL_FIELDS = ("study", "participant", "task", "condition", "human_pose", "episode", "step", "query",
+                "answer", "honest_answer", "agree", "response_time", "practice")
 assert all(f in COLUMNS for f in (*SESSION_FIELDS, *DIALOGUE_FIELDS, *DESIGN_FIELDS, *EVALUATION_FIELDS,
-                                  *DIALOGUE_LOG_FIELDS))
+                                  *DIALOGUE_LOG_FIELDS, *TRIAL_FIELDS))
 
 
 def session_fields(design: bool) -> tuple[str, ...]:
     """The columns of a session's results: the tidy core, the dialogue, and the design's columns
     when the protocol has a query design (older protocols keep their columns, byte for byte)."""
     return SESSION_FIELDS + DIALOGUE_FIELDS + (DESIGN_FIELDS if design else ())
+
+
+_JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean"}
+
+
+def sidecar(fields: Iterable[str], levels: dict[str, dict[str, str]]) -> dict[str, dict]:
+    """The data dictionary of a table, as a BIDS tabular-file sidecar (Psych-DS keeps the same
+    per-column fields): per column its Description, DataType, Units where it has one and Levels
+    (value -> meaning) where `levels` lists them."""
+    out = {}
+    for f in fields:
+        c = COLUMNS[f]
+        entry = {"LongName": f.replace("_", " "), "Description": c.meaning, "DataType": _JSON_TYPES[c.dtype]}
+        if c.unit:
+            entry["Units"] = c.unit
+        if f in levels:
+            entry["Levels"] = dict(levels[f])
+        out[f] = entry
+    return out
 
 
 def dtypes(fields: Iterable[str]) -> dict[str, type]:

@@ -1,4 +1,5 @@
-"""A seeded demo recordings folder for the report's tests and the report screenshot bench.
+"""A seeded demo recordings folder for the report's tests and the report screenshot
+(tools/report_screenshot.py).
 
 Test-only data (it lived in the report module once): balanced, with a true method effect,
 empty `.rrd` placeholders (the report only links them).

@@ -2,14 +2,17 @@
 
 A 'tool' (one of ``tools``) is drawn per episode and colours a patch of the world image; the robot
 image shows it only when the robot 'looks' (sometimes); the received message sometimes names the
-tool. Enough structure for a model to learn, small enough for unit tests.
+tool. Enough structure for a model to learn, small enough for unit tests; beside it the tiny model
+config and training preset the training tests use on it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from leapt.config import ModelConfig
 from leapt.dataset_io import Dataset
+from leapt.presets import TrainPreset
 from leapt.spec import ModalitySpec
 
 COLOURS = np.array([[200, 40, 40], [40, 200, 40], [40, 40, 200], [200, 200, 40], [200, 40, 200], [40, 200, 200]], np.uint8)
@@ -65,3 +68,13 @@ def make_dataset(episodes: int = 8, T: int = 4, size: int = 64, seed: int = 0, t
         "label_tool": np.repeat(tool[:, None], T, 1).astype(np.int64), "robot_belief": belief,
     }
     return Dataset(sp, arrays, {"task": "synthetic", "seed": seed, "label_classes": {"label_tool": tools}})
+
+
+#: a world-model config small enough to train on this dataset within a test
+TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
+
+
+def tiny_preset(epochs: int, ckpt_every: int = 1, lr: float = 2e-3, lr_schedule: str = "constant") -> TrainPreset:
+    """A training preset for a few steps on this dataset (4 episodes of T 3, batch 4, fp32)."""
+    return TrainPreset("test", 4, 3, epochs=epochs, pt_epochs=epochs, batch_size=4, lr=lr, ckpt_every=ckpt_every,
+                       bf16=False, lr_schedule=lr_schedule)

@@ -45,8 +45,7 @@ def test_training_autocasts_only_where_the_cpu_allows_and_records_it(tmp_path, m
     from dataclasses import replace
 
     import numpy as np
-    from synthetic import make_dataset
-    from test_train import TINY, _preset
+    from synthetic import TINY, make_dataset, tiny_preset
 
     from leapt.train import read_checkpoint, train
 
@@ -60,6 +59,6 @@ def test_training_autocasts_only_where_the_cpu_allows_and_records_it(tmp_path, m
 
     monkeypatch.setattr(torch, "autocast", spy)
     ds = make_dataset(episodes=2, T=3, size=32, seed=0)
-    train("baseline_d", ds, np.arange(2), np.arange(1), TINY, replace(_preset(1), bf16=True), tmp_path / "d.pt", seed=0)
+    train("baseline_d", ds, np.arange(2), np.arange(1), TINY, replace(tiny_preset(1), bf16=True), tmp_path / "d.pt", seed=0)
     assert calls and set(calls) == {forced == "1"}
     assert read_checkpoint(tmp_path / "d.pt")["preset"]["bf16"] is (forced == "1")

@@ -65,7 +65,7 @@ def test_false_belief_swap_is_an_action_in_training_and_test(small_sets):
     task = make_task("false_belief")
     try:
         assert task.robot_actions[1] == "swap_boxes"
-        plan = episode_plan("false_belief", 1, 0)  # odd episodes are switched
+        plan = next(p for p in (episode_plan("false_belief", e, 0) for e in range(8)) if p.condition == "switched")
         assert plan.swap_at is not None and "switch_at" not in plan.options
     finally:
         task.close()

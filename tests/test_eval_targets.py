@@ -36,7 +36,7 @@ def test_false_belief_accuracy_and_verdicts_over_seeds():
     assert f["false_belief/fb/switched/leapt_gru"] == 1.0 and f["false_belief/fb/switched/baseline_s"] == 0.0
     table = targets_markdown([a, b])
     line = next(ln for ln in table.splitlines() if "switched/leapt_gru" in ln and "not_" not in ln)
-    assert "0.950 ± 0.071" in line and "met" in line
+    assert "0.950 ± 0.071" in line and line.endswith("| met |")
     miss = next(ln for ln in table.splitlines() if "not_switched/leapt_gru" in ln)
     assert "missed by 0.05" in miss
 
@@ -53,3 +53,43 @@ def test_a_miss_under_a_hundredth_is_not_printed_as_zero():
     assert _verdict("table_assembly/wins", 0.795) == "missed by 0.005"
     assert _verdict("table_assembly/wins", 0.75) == "missed by 0.05"
     assert _verdict("table_assembly/wins", 0.8) == "met"
+
+
+def _balanced(rng, shift: float, episodes_per_cell: int = 4) -> pd.DataFrame:
+    rows = []
+    for e in range(3 * episodes_per_cell):
+        hidden = f"cell {e % 3}"
+        for method, level in (("leapt_gru", shift + 0.1 * (e % 3)), ("bayes_limit", 0.0)):
+            for step in range(3):
+                rows.append({"task": "fetch_tool", "condition": "c", "hidden": hidden, "method": method, "episode": e,
+                             "step": step, "measure": "belief_pt_kl", "value": level + rng.normal(0, 0.05)})
+    return pd.DataFrame(rows)
+
+
+def test_bootstrap_ci_covers_the_figure_and_decides_only_off_the_target():
+    import numpy as np
+
+    from study.evaluation.targets import target_rows
+
+    rng = np.random.default_rng(0)
+    near, far = _balanced(rng, 0.1), _balanced(rng, 0.5)  # target: gap <= 0.2
+    (r_near,) = [r for r in target_rows([near]) if r.key == "fetch_tool/gap/leapt_gru"]
+    assert r_near.low < r_near.mean < r_near.high and r_near.high - r_near.low > 0
+    assert r_near.verdict == "undecided"  # mean 0.2: the CI straddles the target
+    (r_far,) = [r for r in target_rows([far]) if r.key == "fetch_tool/gap/leapt_gru"]
+    assert r_far.verdict.startswith("missed by 0.4")
+    (r_low,) = [r for r in target_rows([_balanced(rng, -0.1)]) if r.key == "fetch_tool/gap/leapt_gru"]
+    assert r_low.verdict == "met"
+
+
+def test_bootstrap_resamples_within_hidden_states():
+    """Every draw keeps the plan's balance: each hidden state's episodes are drawn as often as it has."""
+    import numpy as np
+
+    from study.evaluation.uncertainty import bootstrap_weights
+
+    strata = np.array(["a", "a", "b", "b", "b", "c"])
+    w = bootstrap_weights(strata, draws=500, seed=1)
+    for s, n in (("a", 2), ("b", 3), ("c", 1)):
+        assert (w[:, strata == s].sum(axis=1) == n).all()
+    assert w[:, strata == "b"].std() > 0  # it does resample

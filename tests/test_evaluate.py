@@ -74,7 +74,7 @@ def _factories(modes=("oracle", "uniform")):
 @pytest.fixture(scope="module")
 def fetch_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval")
-    cfg = EvalConfig(tasks=("fetch_tool",), methods=("oracle", "uniform"), episodes=2, particles=N, seed=3,
+    cfg = EvalConfig(tasks=("fetch_tool",), methods=("oracle", "uniform"), episodes=6, particles=N, seed=3,
                      out=out, progress=False)
     return cfg, evaluate(cfg, *_factories())
 
@@ -88,26 +88,27 @@ def test_oracle_scores_zero_and_uniform_the_known_kl(fetch_run):
     rows = res["rows"]
     for measure in ("robot_belief_kl", "visual_pt_kl", "belief_pt_kl", "belief_pt_cond_kl"):
         vals = _values(rows, "oracle", measure)
-        assert len(vals) == 2 * 5
+        assert len(vals) == 6 * 5  # one whole block: the six tools
         assert max(vals.values()) < 1e-9, (measure, vals)
     # the literal target (the human has seen the screen: one-hot) is out of reach of the robot's
     # information; the oracle scores exactly the limit the evaluation reports for it
     lim = _values(rows, "bayes_limit", "belief_pt_true_kl")
     got = _values(rows, "oracle", "belief_pt_true_kl")
     assert got.keys() == lim.keys() and all(abs(got[k] - lim[k]) < 1e-9 for k in got)
-    assert lim[(0, 0)] > 1.0 and lim[(0, 3)] == pytest.approx(0.0, abs=1e-12)  # t=3: colour + type pin it
-    # uniform: KL(s(u) ‖ s(p)) exactly; episode 0's tool is the brown cabinet
+    assert all(lim[(ep, 0)] > 1.0 and lim[(ep, 3)] == pytest.approx(0.0, abs=1e-12) for ep in range(6))  # t=3: colour + type pin it
+    # uniform: KL(s(u) ‖ s(p)) exactly, in the episode whose tool is the brown cabinet
     u = np.full(6, 1 / 6)
-    ep0 = _values(rows, "uniform", "robot_belief_kl")
+    e = next(r["episode"] for r in rows if r["hidden"] == "brown_cabinet")
+    ep0 = {(0, t): v for (ep, t), v in _values(rows, "uniform", "robot_belief_kl").items() if ep == e}
     brown = np.array([0.5, 0, 0.5, 0, 0, 0])
     assert ep0[(0, 0)] == pytest.approx(0.0, abs=1e-12)  # nothing known: uniform is exact
     assert ep0[(0, 2)] == pytest.approx(metrics.kl(metrics.smooth(u), brown), abs=1e-9)  # 3.05 nats
     assert ep0[(0, 3)] == pytest.approx(metrics.kl(metrics.smooth(u), np.eye(6)[0]), abs=1e-9)
     assert metrics.kl(metrics.smooth(u), brown) == pytest.approx(3.05, abs=0.01)
     # diagnostics beside the KL
-    assert _values(rows, "uniform", "robot_belief_distinct")[(0, 2)] == 6
-    assert _values(rows, "uniform", "robot_belief_consistent")[(0, 2)] == pytest.approx(2 / 6)
-    assert _values(rows, "oracle", "robot_belief_consistent")[(0, 2)] == 1.0
+    assert _values(rows, "uniform", "robot_belief_distinct")[(e, 2)] == 6
+    assert _values(rows, "uniform", "robot_belief_consistent")[(e, 2)] == pytest.approx(2 / 6)
+    assert _values(rows, "oracle", "robot_belief_consistent")[(e, 2)] == 1.0
 
 
 def test_writer_outputs_and_seeded(fetch_run, tmp_path):
@@ -130,9 +131,9 @@ def test_writer_outputs_and_seeded(fetch_run, tmp_path):
 def test_false_belief_targets_follow_the_switch():
     task, scratch = make_task("false_belief"), make_task("false_belief")
     try:
-        for episode, switched in ((0, False), (1, True)):
-            plan = episode_plan("false_belief", episode, seed=0)
-            assert plan.condition == ("switched" if switched else "not_switched")
+        plans = [episode_plan("false_belief", e, seed=0) for e in range(8)]
+        for switched in (False, True):
+            plan = next(p for p in plans if p.condition == ("switched" if switched else "not_switched"))
             records = run_world(task, plan)
             hyps = hypothesis_truths(scratch, plan, records)
             last, hyp = records[-1].step.truth, hyps[-1]
@@ -162,3 +163,30 @@ def test_table_assembly_condition_lets_the_human_see():
     finally:
         task.close()
         scratch.close()
+
+
+
+def test_every_task_plan_walks_whole_blocks_in_a_seeded_order():
+    """Any whole number of blocks holds every hidden state equally often, for every registered task
+    (the toy task included), and the order within a block changes with the seed."""
+    from collections import Counter
+
+    from study.evaluation.plans import block_size, whole_blocks
+    from study.tasks import REGISTRY, task_names
+
+    REGISTRY["toy_ball"] = "toy_task:ToyBall"
+    try:
+        assert "toy_ball" in task_names()
+        for name in task_names():
+            n = block_size(name)
+            assert n >= 2 and whole_blocks(name, 1) == n and whole_blocks(name, n + 1) == 2 * n
+            for seed in (0, 1):
+                plans = [episode_plan(name, e, seed) for e in range(3 * n)]
+                cells = Counter((p.condition, p.hidden) for p in plans)
+                assert len(cells) == n and set(cells.values()) == {3}, (name, seed, cells)
+                for b in range(3):  # each block on its own is balanced, too
+                    assert len({(p.condition, p.hidden) for p in plans[b * n:(b + 1) * n]}) == n
+            orders = {tuple(episode_plan(name, e, seed).hidden for e in range(n)) for seed in range(6)}
+            assert len(orders) > 1, name  # seeded, not a fixed cycle
+    finally:
+        del REGISTRY["toy_ball"]

@@ -346,3 +346,19 @@ def test_the_h_prior_reads_the_previous_s_only_when_asked(ds, prior_prev_s):
     a = model.h_prior(s, torch.zeros_like(s), *rest).probs
     b = model.h_prior(s, torch.randn_like(s) * 3.0, *rest).probs
     assert torch.allclose(a, b) is not prior_prev_s
+
+
+def test_every_registry_entry_names_a_world_model_and_real_settings():
+    """Each method's entry builds a WorldModel and reads ModelConfig fields only; every field is
+    read by some method (a new setting must say which methods it concerns)."""
+    from dataclasses import fields
+
+    from leapt.methods import REGISTRY, SHARED
+    from leapt.models import WorldModel
+
+    known = {f.name for f in fields(ModelConfig)}
+    assert set(SHARED) <= known
+    for name, entry in REGISTRY.items():
+        assert issubclass(entry.model_class(), WorldModel), name
+        assert set(entry.reads) <= known and set(SHARED) <= set(entry.reads), name
+    assert set().union(*(e.reads for e in REGISTRY.values())) == known

@@ -1,4 +1,4 @@
-"""Information-gain query policies (issue 15): the formula against hand-computed cases with exact
+"""Information-gain query policies: the formula against hand-computed cases with exact
 beliefs, the answer model against the scripted participants, the policies' choices, the protocol
 options, and one tiny end-to-end session (results, manifest, report section, recording)."""
 
@@ -375,6 +375,6 @@ def test_tiny_active_session(tiny_models, tmp_path):
     read = SessionManifest.read(out / "session.json")  # the design's entries round-trip beside the fields
     assert read.query_design and read.to_dict() == manifest and list(read.to_dict()) == list(manifest)
     report = (out / "report.md").read_text()
-    assert "## Query policies" in report and "targets (issue 15)" in report
+    assert "## Query policies" in report and "Table-Assembly: targets" in report
     entities = read_entities(out / "P01.rrd")
     assert any(e.endswith("fetch_tool/robot/query_gain") for e in entities)

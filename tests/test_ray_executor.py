@@ -1,4 +1,4 @@
-"""`leapt-study run --executor ray` (issue 14): the smoke protocol on a Ray cluster bound to
+"""`leapt-study run --executor ray` (docs/SCALE.md): the smoke protocol on a Ray cluster bound to
 loopback gives a results.csv byte-identical to the local pool and recordings that verify; a worker
 lost mid-participant is retried; a SIGKILLed driver resumes to identical results; without Ray the
 flag is one sentence and exit 2.

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from recording_env import METHODS, STEPS, TASKS, write_session
 
 from study.recording.blueprint import default_blueprint
 from study.recording.layout import BELIEFS
@@ -23,51 +24,11 @@ from study.recording.verify import (
     repair_recording,
     verify_recording,
 )
-from study.recording.writer import SessionRecording, dialog_entry, mosaic
+from study.recording.writer import mosaic
 from study.tasks import make_task
 from study.tasks.snapshot import scene_snapshot
 
-METHODS = ("leapt_transformer", "leapt_gru", "baseline_s", "baseline_d")
-TASKS = ("fetch_tool", "table_assembly")
-STEPS = 3  # per episode: the reset step and two robot queries
-PROPS = {"study": "test", "participant": "P01", "protocol_checksum": "sha256:0", "code_version": "0.1.0",
-         "seeds": {"participant": 7, "fetch_tool": 0, "table_assembly": 1}}
 REPO = Path(__file__).resolve().parents[1]
-
-
-def write_session(path: Path, seed: int = 0, forever: bool = False) -> dict[str, list[int]]:
-    """A short fake session: real task steps, Dirichlet beliefs for every method.
-
-    Returns, per task, the global steps it occupied. With `forever`, loops (for the kill test).
-    """
-    rng = np.random.default_rng(seed)
-    occupied: dict[str, list[int]] = {}
-    clock = 0.0
-    with SessionRecording(path, PROPS, METHODS, TASKS) as rec:
-        while True:
-            for name in TASKS:
-                task = make_task(name)
-                step = task.reset(seed=seed)
-                for k in range(STEPS):
-                    dialog = None
-                    if k > 0:
-                        query = task.vocab.queries[1 + (k - 1) % (len(task.vocab.queries) - 1)]
-                        step = task.step("idle", query)
-                        dialog = dialog_entry(task.vocab.query_text[query], task.vocab.answer_label[step.message],
-                                              float(rng.uniform(0.5, 3.0)))
-                    n = len(step.truth.classes)
-                    methods = {m: {"robot_belief": rng.dirichlet(np.ones(n)), "human_belief": rng.dirichlet(np.ones(n)),
-                                   "human_views": rng.integers(0, 256, (5, 64, 64, 3), dtype=np.uint8)}
-                               for m in METHODS}
-                    kl = {ms: {m: float(rng.gamma(1.0)) for m in METHODS} for ms in BELIEFS}
-                    clock += float(rng.uniform(0.5, 3.0))
-                    g = rec.log_step(name, 0, step, scene_snapshot(task), methods, kl, dialog, session_time=clock)
-                    occupied.setdefault(name, []).append(g)
-                task.close()
-            if not forever:
-                return occupied
-            rec.flush()
-            Path(str(path) + ".ready").touch()  # tells the killer that data reached the file
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +39,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, l
 
 def per_step_entities(task: str) -> list[str]:
     p = f"/{task}"
-    ents = [f"{p}/cameras/{c}" for c in ("robot", "human", "world")]
-    ents += [f"{p}/world/cameras/{c}/image" for c in ("robot", "human", "world")]
+    ents = [f"{p}/cameras/{c}" for c in ("robot", "human", "world")]  # each frame once (not also in the frustum)
     ents += [f"{p}/truth/{ms}" for ms in BELIEFS]
     for m in METHODS:
         ents += [f"{p}/methods/{m}/{ms}" for ms in BELIEFS] + [f"{p}/methods/{m}/human_view"]
@@ -100,10 +60,11 @@ def test_every_entity_at_every_step(session):
         for ent in per_step_entities(task):
             assert ent in found, f"{ent} missing"
             assert found[ent] == set(steps), f"{ent}: steps {sorted(found[ent])}, expected {steps}"
-        assert found[f"/{task}/dialog"] == set(steps)  # episode start, then one line per query
+        assert found[f"/{task}/dialog"] == set(steps)  # the transcript: at the episode's start and each query
         assert f"/{task}/truth/classes" in found
         for cam in ("robot", "human", "world"):
             assert f"/{task}/world/cameras/{cam}" in found  # pinhole (static) + transform
+            assert f"/{task}/world/cameras/{cam}/image" not in found  # the frame is stored once
         geoms = [e for e in found if e.startswith(f"/{task}/world/geoms/")]
         assert f"/{task}/world/geoms/robot_head" in geoms and f"/{task}/world/geoms/human_torso" in geoms
         assert not any("floor" in g for g in geoms)
@@ -129,7 +90,7 @@ def test_killed_writer_is_repaired(tmp_path):
     code = textwrap.dedent(f"""
         import sys; sys.path.insert(0, {str(REPO / 'tests')!r})
         from pathlib import Path
-        from test_recording import write_session
+        from recording_env import write_session
         write_session(Path({str(path)!r}), forever=True)
     """)
     env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}

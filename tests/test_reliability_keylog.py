@@ -1,6 +1,6 @@
 """Key logs: every problem, including those only a replay finds, is refused up front by `run`
 (a dry replay needs no models), with exit 2 and one sentence naming the log file and line
-(issue 12, cases 6, 7 and 8). A valid log still passes."""
+(docs/RELIABILITY.md, "Input kinds"). A valid log still passes."""
 
 from __future__ import annotations
 

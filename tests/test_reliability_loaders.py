@@ -1,7 +1,8 @@
 """Files the loaders read (training checkpoints, dataset manifests, classifier checkpoints, shipped
 sidecars) and the output targets of `evaluate`, `train`, `classifiers train`, `tasks preview` and
 `models export`: a bad or occupied one exits 2 with one sentence naming the file and the fix, and
-nothing is changed (issue 12, cases 7 and 9, and "no command overwrites a file it did not create")."""
+nothing is changed: no command overwrites a file it did not create (docs/RELIABILITY.md,
+"Input kinds")."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Output paths and recordings folders given to `record`, `collect` and `report`: a wrong or
 occupied target exits 2 with one sentence and changes nothing; no command overwrites a file it
-did not create (issue 12, cases 4, 7 and 9)."""
+did not create (docs/RELIABILITY.md, "Input kinds")."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Protocol files: every bad value is refused before any work, with exit 2 and one sentence that
-names the file and the key (issue 12, cases 2, 3, 5, 7 and 9). Valid edge values still load."""
+names the file and the key (docs/RELIABILITY.md, "Input kinds"). Valid edge values still load."""
 
 from __future__ import annotations
 
@@ -39,11 +39,13 @@ def keylog_s02(log: str):
 
 # (case, edit of protocols/smoke.toml, the key the message must name)
 BAD = [
-    # 2: a study id that is a path
+    # a study id that is a path, an unknown key, a value out of range
     ("study id ..", sub('id = "smoke"', 'id = ".."'), "[study.id]"),
     ("study id .", sub('id = "smoke"', 'id = "."'), "[study.id]"),
     ("study id with slash", sub('id = "smoke"', 'id = "a/b"'), "[study.id]"),
-    # 3: participant ids that are paths, empty, hidden or hold NUL
+    ("unknown study key", sub("seed = 7", "seed = 7\nbogus = 1"), "[study.bogus]"),
+    ("zero episodes", sub("episodes_per_task = 1", "episodes_per_task = 0"), "[study.episodes_per_task]"),
+    # participant ids that are paths, empty, hidden, hold NUL or repeat another
     ("id escapes --out", sub('id = "S01"', 'id = "../../etc/x"'), "[participants[0].id]"),
     ("id with slash", sub('id = "S01"', 'id = "a/b"'), "[participants[0].id]"),
     ("empty id", sub('id = "S01"', 'id = ""'), "[participants[0].id]"),
@@ -51,7 +53,8 @@ BAD = [
     ("NUL in id", sub('id = "S01"', 'id = "S\\u00001"'), "[participants[0].id]"),
     ("id with space", sub('id = "S01"', 'id = "S 01"'), "[participants[0].id]"),
     ("id of 65 characters", sub('id = "S01"', f'id = "{"S" * 65}"'), "[participants[0].id]"),
-    # 5: values that used to fail only after training
+    ("duplicate id", sub('id = "S02"', 'id = "S01"'), "[participants[1].id]"),
+    # values that used to fail only after training
     ("error rate 1.5", sub("error_rate = 0.2", "error_rate = 1.5"), "[participants[1].params.error_rate]"),
     ("NaN error rate", sub("error_rate = 0.2", "error_rate = nan"), "[participants[1].params.error_rate]"),
     ("negative rt_min", sub("coarse_rate = 0.3", "coarse_rate = 0.3, rt_min = -1"), "[participants[1].params.rt_min]"),
@@ -71,10 +74,10 @@ BAD = [
     ("a billion particles", sub("particles = 8", "particles = 1000000000"), "[study.particles]"),
     ("a billion episodes", sub("episodes_per_task = 1", "episodes_per_task = 1000000000"), "[study.episodes_per_task]"),
     ("episodes as 1e9", sub("episodes_per_task = 1", "episodes_per_task = 1e9"), "[study.episodes_per_task]"),
-    # 7: a robot entry that is not a table
+    # a robot entry that is not a table
     ("robot entry is a number", robot("[robot]\nfetch_tool = 3"), "[robot.fetch_tool]"),
     ("robot is a number", lambda s: "robot = 3\n" + s, "[robot]"),
-    # 9: keys of the other participant kind, a folder as a key log
+    # keys of the other participant kind, a folder as a key log
     ("keylogs on a scripted participant", sub('kind = "scripted"\nseed = 1', 'kind = "scripted"\nseed = 1\nkeylogs = { fetch_tool = "x.jsonl" }'),
      "[participants[0].keylogs]"),
     ("params on a keylog participant", sub('kind = "scripted"\nseed = 2', 'kind = "keylog"\nseed = 2'), "[participants[1].params]"),

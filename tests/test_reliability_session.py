@@ -1,4 +1,4 @@
-"""Whole sessions under faults and in occupied folders (issue 12, cases 2 and 3, and the faults):
+"""Whole sessions under faults and in occupied folders (docs/RELIABILITY.md, "Folders and faults"):
 every path written resolves inside --out; --fresh removes only what an earlier session of the
 study wrote; SIGINT and SIGTERM stop cleanly and the same command resumes to byte-identical
 results; a full disk (ENOSPC, simulated) gives one sentence and leaves no partial file."""

@@ -1,6 +1,6 @@
 """`leapt-study stats` on bad and extreme input: exit 2 with one sentence naming the file, or a
-correct result (issue 12, cases 1, 7 and 9); memory proportional to the data; the F test agrees
-with statsmodels AnovaRM (kept here, out of the hot path)."""
+correct result (docs/RELIABILITY.md, "Input kinds"); memory proportional to the data; the F test
+agrees with statsmodels AnovaRM (kept here, out of the hot path)."""
 
 from __future__ import annotations
 
@@ -8,26 +8,15 @@ import json
 import tracemalloc
 
 import numpy as np
-import pandas as pd
 import pytest
 from reliability_env import one_sentence
+from stats_tables import scores, tidy
 from statsmodels.stats.anova import AnovaRM
 
 from study.analysis.anova import rm_anova
 from study.analysis.stats import analyze
 from study.analysis.tables import prepare
 from study.cli import main
-
-
-def tidy(y: np.ndarray) -> pd.DataFrame:
-    n, k = y.shape
-    return pd.DataFrame({"subject": np.repeat([f"S{i}" for i in range(n)], k),
-                         "cond": np.tile([f"c{j}" for j in range(k)], n), "y": y.ravel()})
-
-
-def data(n: int = 6, k: int = 3, seed: int = 0, scale: float = 1.0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return (rng.normal(size=(n, k)) + np.arange(k)) * scale
 
 
 def stats(path, *extra: str) -> list[str]:
@@ -49,26 +38,26 @@ def _dir(tmp_path):
 
 def _out_missing_folder(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data()).to_csv(src, index=False)
+    tidy(scores()).to_csv(src, index=False)
     return stats(src, "--out", str(tmp_path / "nope" / "r.json")), "nope/r.json", "does not exist"
 
 
 def _out_is_input(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data()).to_csv(src, index=False)
+    tidy(scores()).to_csv(src, index=False)
     return stats(src, "--out", str(src), "--force"), str(src), "is the input file"
 
 
 def _out_foreign_file(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data()).to_csv(src, index=False)
+    tidy(scores()).to_csv(src, index=False)
     (tmp_path / "notes.txt").write_text("my notes\n")
     return stats(src, "--out", str(tmp_path / "notes.txt")), "notes.txt", "--force"
 
 
 def _out_is_folder(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data()).to_csv(src, index=False)
+    tidy(scores()).to_csv(src, index=False)
     return stats(src, "--out", str(tmp_path)), str(tmp_path), "is a folder"
 
 
@@ -80,13 +69,13 @@ def _not_utf8(tmp_path):
 
 def _overflow(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data(scale=1e200)).to_csv(src, index=False)
+    tidy(scores(scale=1e200)).to_csv(src, index=False)
     return stats(src, "--json"), None, "overflow"
 
 
 def _underflow(tmp_path):
     src = tmp_path / "t.csv"
-    tidy(data(scale=1e-200)).to_csv(src, index=False)
+    tidy(scores(scale=1e-200)).to_csv(src, index=False)
     return stats(src, "--json"), None, "underflow"
 
 
@@ -115,7 +104,7 @@ def test_refused_with_one_sentence(tmp_path, capsys, case, make):
 # ---- table-driven: edge inputs that are valid -------------------------------------------------
 def test_two_subjects_give_finite_json_with_null_for_undefined_hf(tmp_path, capsys):
     src = tmp_path / "t.csv"
-    tidy(data(n=2, k=3)).to_csv(src, index=False)
+    tidy(scores(n=2, k=3)).to_csv(src, index=False)
     assert main(stats(src, "--json")) == 0
     out = finite_json(capsys.readouterr().out)
     assert out["sphericity"]["eps_hf_uncapped"] is None and out["sphericity"]["eps_hf"] == 1.0
@@ -125,10 +114,10 @@ def test_two_subjects_give_finite_json_with_null_for_undefined_hf(tmp_path, caps
 @pytest.mark.parametrize("scale", [1e-13, 1e-100, 1e100, 1e150])
 def test_tiny_and_huge_scales_give_the_unit_scale_result(tmp_path, capsys, scale):
     src = tmp_path / "t.csv"
-    tidy(data(n=7, k=4, seed=2) * scale).to_csv(src, index=False)
+    tidy(scores(n=7, k=4, seed=2) * scale).to_csv(src, index=False)
     assert main(stats(src, "--json")) == 0
     out = finite_json(capsys.readouterr().out)
-    ref = analyze(tidy(data(n=7, k=4, seed=2)), "y", "cond", "subject")
+    ref = analyze(tidy(scores(n=7, k=4, seed=2)), "y", "cond", "subject")
     assert out["anova"]["F"] == pytest.approx(ref.anova.F, rel=1e-9)
     assert out["sphericity"]["mauchly_w"] == pytest.approx(ref.sphericity.mauchly_w, rel=1e-9)
     assert out["anova"]["ss_error"] == pytest.approx(ref.anova.ss_error * scale**2, rel=1e-9)
@@ -136,7 +125,7 @@ def test_tiny_and_huge_scales_give_the_unit_scale_result(tmp_path, capsys, scale
 
 def test_out_overwrites_only_its_own_earlier_output(tmp_path, capsys):
     src = tmp_path / "t.csv"
-    tidy(data()).to_csv(src, index=False)
+    tidy(scores()).to_csv(src, index=False)
     for fmt in (["--json"], []):
         out = tmp_path / f"r{len(fmt)}.txt"
         assert main(stats(src, *fmt, "--out", str(out))) == 0
@@ -151,7 +140,7 @@ def test_out_overwrites_only_its_own_earlier_output(tmp_path, capsys):
 # ---- the F test against AnovaRM, and memory proportional to the data ---------------------------
 @pytest.mark.parametrize("seed, n, k", [(0, 5, 2), (1, 8, 3), (2, 12, 4), (3, 30, 5), (4, 3, 6)])
 def test_f_agrees_with_anovarm(seed, n, k):
-    df = tidy(data(n=n, k=k, seed=seed))
+    df = tidy(scores(n=n, k=k, seed=seed))
     ref = AnovaRM(df, depvar="y", subject="subject", within=["cond"]).fit().anova_table.iloc[0]
     a = rm_anova(prepare(df, "y", "cond", "subject").wide)
     assert (a.df1, a.df2) == (ref["Num DF"], ref["Den DF"])
@@ -160,7 +149,7 @@ def test_f_agrees_with_anovarm(seed, n, k):
 
 
 def _peak_bytes(n: int) -> int:
-    df = tidy(data(n=n, k=5, seed=1)).astype({"y": str})
+    df = tidy(scores(n=n, k=5, seed=1)).astype({"y": str})
     tracemalloc.start()
     try:
         analyze(df, "y", "cond", "subject")

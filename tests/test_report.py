@@ -41,7 +41,7 @@ def test_both_files_written(built):
 
 def test_html_is_self_contained(built):
     page = (built[1] / "report.html").read_text(encoding="utf-8")
-    assert page.count("src='data:image/png;base64,") == 4
+    assert page.count("src='data:image/svg+xml;base64,") == 4
     assert not re.search(r"(src|href)=['\"]https?://", page)
     assert "<link" not in page and "<script" not in page
 
@@ -72,16 +72,20 @@ def test_omnibus_lines_match_pingouin(built):
 
 
 def test_step_curves_mean_and_ci(built):
+    """The mean over participants (episodes averaged first) and, for a KL, the percentile
+    bootstrap CI (as scipy's, to Monte-Carlo precision), never outside the data."""
     rec, _ = built
     df = pd.read_csv(rec / "results.csv")
     cur = step_curves(df, "fetch_tool", "human_belief_kl")
     sub = df[(df["task"] == "fetch_tool") & (df["measure"] == "human_belief_kl")
              & (df["method"] == "baseline_d") & (df["step"] == 2)]
     per = sub.groupby("participant")["value"].mean().to_numpy()
-    lo, hi = sps.t.interval(0.95, len(per) - 1, loc=per.mean(), scale=sps.sem(per))
+    ref = sps.bootstrap((per,), np.mean, n_resamples=20_000, method="percentile", rng=0).confidence_interval
     row = cur[(cur["method"] == "baseline_d") & (cur["step"] == 2)].iloc[0]
-    assert row["n"] == 10
-    assert [row["mean"], row["lo"], row["hi"]] == pytest.approx([per.mean(), lo, hi], abs=1e-9)
+    assert row["n"] == 10 and row["mean"] == pytest.approx(per.mean(), abs=1e-12)
+    assert per.min() <= row["lo"] < row["mean"] < row["hi"] <= per.max()
+    assert [row["lo"], row["hi"]] == pytest.approx([ref.low, ref.high], abs=0.15 * sps.sem(per))
+    assert cur.equals(step_curves(df, "fetch_tool", "human_belief_kl"))  # seeded
 
 
 def test_default_out_is_the_folder(tmp_path):
@@ -172,6 +176,40 @@ def test_a_1000_participant_report_stays_a_summary(tmp_path):
     (rec / "P07.rrd").write_bytes(b"not empty")  # one usable recording among the empty demo files
     md, _ = write_report(rec, rec)
     text = md.read_text()
-    assert len(text.splitlines()) < 200
+    assert len(text.splitlines()) < 300  # about 110 per task (with the mixed model), none per participant
     assert "… and 976 more recordings" in text
     assert text.count("Warning:") == 1 and "recordings are unusable" in text
+
+
+def test_the_report_shows_the_anova_the_mixed_model_and_bayes_factors_side_by_side(built):
+    from study.analysis.mixed import fit_mixed
+    from study.analysis.report_mixed import episode_cells
+
+    rec, out = built
+    md = (out / "report.md").read_text(encoding="utf-8")
+    page = (out / "report.html").read_text(encoding="utf-8")
+    for text in ("Statistical methods", "Mixed-effects model", "The analyses side by side", "<th>BF10</th>",
+                 "Omnibus (mixed model)", "Episode within participant (intercept)", "extreme evidence for H1"):
+        assert text.removeprefix("<th>").removesuffix("</th>") in md and text in page, text
+    assert "| d_z | BF10 | Evidence |" in md  # in the post-hoc table
+    assert md.count("The RM-ANOVA and the mixed model ") == 2  # one sentence per task
+    df = pd.read_csv(rec / "results.csv")
+    methods = ["leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"]
+    fit = fit_mixed(episode_cells(df, "fetch_tool", "human_belief_kl", methods), "value", "method",
+                    "participant", "episode", methods)
+    fe = fit.fixed[1]
+    assert (f"| LEAPT-GRU – LEAPT-Transformer | {fe.estimate:.3f} | {fe.se:.3f} | "
+            f"[{fe.ci95_low:.3f}, {fe.ci95_high:.3f}] |") in md
+
+
+def test_the_answer_tables_come_from_trials_csv(tmp_path):
+    rec = write_demo_results(tmp_path / "rec", seed=2, n_participants=4, episodes=1, steps=3)
+    rows = [{"study": "demo", "participant": p, "task": "fetch_tool", "condition": "scripted",
+             "human_pose": "default", "episode": 0, "step": 1, "query": "colour", "answer": "colour:red",
+             "honest_answer": "colour:red" if p != "P02" else "colour:blue", "agree": p != "P02",
+             "response_time": 1.5, "practice": False} for p in ("P01", "P02", "P03", "P04")]
+    pd.DataFrame(rows).to_csv(rec / "trials.csv", index=False)
+    md = write_report(rec, rec)[0].read_text(encoding="utf-8")
+    assert "| colour | 4 | 75 | 1.50 |" in md  # exchanges, honest answers (%), median RT
+    assert "| answered otherwise (a wrong or coarse answer) | 1 |" in md
+    assert "| nothing asked | 8 |" in md  # steps 0 and 2 of the four participants

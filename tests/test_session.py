@@ -1,4 +1,5 @@
-"""Study sessions end to end: recordings, results, resume after SIGKILL, bad protocols."""
+"""Study sessions end to end: recordings, results, resume after SIGKILL (bad protocols:
+test_reliability_protocol.py)."""
 
 from __future__ import annotations
 
@@ -85,22 +86,9 @@ def test_sigkill_mid_episode_then_rerun_gives_identical_results(finished, ckpt, 
     assert not (out / "results.csv").exists()
     assert main(cmd[3:]) == 0
     assert (out / "results.csv").read_bytes() == (finished / "results.csv").read_bytes()
+    assert (out / "trials.csv").read_bytes() == (finished / "trials.csv").read_bytes()
     for pid in ("S01", "S02"):
         verify_recording(out / f"{pid}.rrd")
-
-
-@pytest.mark.parametrize("edit", [
-    lambda s: s.replace("seed = 7", "seed = 7\nbogus = 1"),
-    lambda s: s.replace("episodes_per_task = 1", "episodes_per_task = 0"),
-    lambda s: s.replace('id = "S02"', 'id = "S01"'),
-])
-def test_malformed_protocol_exits_2_before_any_work(tmp_path, edit, capsys):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(edit(SMOKE.read_text()))
-    out = tmp_path / "never"
-    assert main(["run", str(bad), "--out", str(out)]) == 2
-    assert not out.exists()
-    assert str(bad) in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("mode", ["beliefs", "none"])
@@ -128,9 +116,9 @@ def test_record_setting_keeps_the_results_and_drops_what_it_says(finished, ckpt,
         assert not any(e.endswith("/human_view") for e in entities)
         assert len(entities["/fetch_tool/methods/leapt_gru/robot_belief"]) == 5
         assert len(entities["/table_assembly/metrics/kl/human_belief/baseline_d"]) == 10
-        # Rerun batches chunks by time, so the full file's size moves by ~15 % with the machine's
-        # load (1.51-1.76 MB for the same session); its image streams are a third of it or more
-        assert path.stat().st_size < 0.85 * (finished / f"{pid}.rrd").stat().st_size
+        # the camera frames are stored once, compressed, and the recording is compacted when it
+        # closes, so they are a small share of the full file; without them it is still smaller
+        assert path.stat().st_size < (finished / f"{pid}.rrd").stat().st_size
 
 
 def test_each_step_carries_its_dialogue(finished):

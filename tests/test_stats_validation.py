@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from stats_tables import scores, tidy
 
 from study.analysis.stats import analyze
 from study.analysis.tables import read_csv
@@ -15,21 +16,6 @@ from study.cli import main
 from study.errors import UserError
 
 SRC = "results.csv"
-
-
-def table(y: np.ndarray) -> pd.DataFrame:
-    """A tidy table from an n x k matrix (subjects s0.., conditions A, B, C, ...)."""
-    n, k = y.shape
-    return pd.DataFrame({
-        "subject": np.repeat([f"s{i}" for i in range(n)], k),
-        "cond": np.tile([chr(65 + j) for j in range(k)], n),
-        "y": y.ravel(),
-    })
-
-
-def good(n: int = 6, k: int = 3, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return rng.normal(size=(n, k)) + np.arange(k)
 
 
 def run(df: pd.DataFrame, **kw):
@@ -47,7 +33,7 @@ def refuses(df: pd.DataFrame, *words: str, **kw) -> str:
 
 
 def test_missing_cell_drops_subject_and_reports_it():
-    df = table(good()).drop(index=4)  # s1 has no B
+    df = tidy(scores()).drop(index=4)  # s1 has no B
     res = run(df)
     assert res.prepared.dropped_subjects == ["s1"] and res.prepared.n == 5
     assert any("s1" in n for n in res.prepared.notes)
@@ -55,36 +41,36 @@ def test_missing_cell_drops_subject_and_reports_it():
 
 
 def test_missing_cell_refused_on_request():
-    refuses(table(good()).drop(index=4), "'s1'", "B", "--missing drop", missing="error")
+    refuses(tidy(scores()).drop(index=4), "'s1'", "B", "--missing drop", missing="error")
 
 
 def test_nan_value_is_a_missing_cell():
-    df = table(good())
+    df = tidy(scores())
     df.loc[0, "y"] = np.nan
     assert run(df).prepared.dropped_subjects == ["s0"]
 
 
 def test_non_numeric_value_refused():
-    df = table(good()).astype({"y": object})
+    df = tidy(scores()).astype({"y": object})
     df.loc[3, "y"] = "n/a?"
     refuses(df, "'y'", "non-numeric", "'n/a?'", "row 5")
 
 
 def test_infinite_value_refused():
-    df = table(good())
+    df = tidy(scores())
     df.loc[2, "y"] = np.inf
     refuses(df, "'y'", "infinite")
 
 
 def test_duplicate_rows_refused_without_aggregation():
-    df = table(good())
+    df = tidy(scores())
     df = pd.concat([df, df.iloc[[0]]], ignore_index=True)
     refuses(df, "'s0'", "2 rows", "--aggregate mean")
 
 
 def test_duplicate_rows_averaged_explicitly():
-    y = good()
-    df = table(y)
+    y = scores()
+    df = tidy(y)
     extra = df.iloc[[0]].assign(y=y[0, 0] + 2.0)
     res = run(pd.concat([df, extra], ignore_index=True), aggregation="mean")
     assert res.prepared.wide.loc["s0", "A"] == pytest.approx(y[0, 0] + 1.0)
@@ -93,16 +79,16 @@ def test_duplicate_rows_averaged_explicitly():
 
 def test_zero_error_variance_refused():
     y = np.arange(5.0)[:, None] + np.array([0.0, 1.0, 3.0])  # additive: no interaction
-    refuses(table(y), "error", "zero")
+    refuses(tidy(y), "error", "zero")
 
 
 def test_all_values_equal_refused():
-    refuses(table(np.full((5, 3), 2.5)), "every value", "2.5")
+    refuses(tidy(np.full((5, 3), 2.5)), "every value", "2.5")
 
 
 @pytest.mark.parametrize("n", [0, 1])
 def test_fewer_than_two_subjects_refused(n):
-    df = table(good(n=max(n, 1)))
+    df = tidy(scores(n=max(n, 1)))
     if n == 0:
         df = df.iloc[:0]
         refuses(df, "no data rows")
@@ -111,22 +97,22 @@ def test_fewer_than_two_subjects_refused(n):
 
 
 def test_too_few_subjects_after_dropping():
-    df = table(good(n=2)).drop(index=0)
+    df = tidy(scores(n=2)).drop(index=0)
     refuses(df, "after dropping 1 incomplete")
 
 
 def test_two_identical_conditions_refused():
-    y = good()
+    y = scores()
     y[:, 2] = y[:, 0]
-    refuses(table(y), "'A'", "'C'", "identical")
+    refuses(tidy(y), "'A'", "'C'", "identical")
 
 
 def test_single_condition_refused():
-    refuses(table(good(k=1)), "1 level")
+    refuses(tidy(scores(k=1)), "1 level")
 
 
 def test_fewer_subjects_than_conditions_is_reported_not_nan():
-    res = run(table(good(n=3, k=5)))
+    res = run(tidy(scores(n=3, k=5)))
     s = res.sphericity
     assert not s.testable and "subjects" in s.reason
     assert s.mauchly_w is None and s.p is None
@@ -137,34 +123,34 @@ def test_fewer_subjects_than_conditions_is_reported_not_nan():
 
 def test_missing_column_names_available_columns():
     with pytest.raises(UserError, match="column 'score'.*subject, cond, y"):
-        analyze(table(good()), "score", "cond", "subject", source=SRC)
+        analyze(tidy(scores()), "score", "cond", "subject", source=SRC)
 
 
 def test_empty_subject_label_refused():
-    df = table(good()).astype({"subject": object})
+    df = tidy(scores()).astype({"subject": object})
     df.loc[1, "subject"] = None
     refuses(df, "'subject'", "row(s) 3")
 
 
 def test_bad_order_refused():
-    refuses(table(good()), "unknown: D", "not listed: C", order=["A", "B", "D"])
+    refuses(tidy(scores()), "unknown: D", "not listed: C", order=["A", "B", "D"])
 
 
 def test_order_is_respected():
-    res = run(table(good()), order=["C", "A", "B"])
+    res = run(tidy(scores()), order=["C", "A", "B"])
     assert res.prepared.conditions == ["C", "A", "B"]
     assert (res.posthoc[0].a, res.posthoc[0].b) == ("C", "A")
 
 
 def test_every_result_is_finite_json():
-    out = run(table(good(n=8, k=4))).to_dict()
+    out = run(tidy(scores(n=8, k=4))).to_dict()
     json.dumps(out, allow_nan=False)  # raises on NaN or infinity
 
 
 def test_the_result_holds_figures_and_the_apa_sentences_are_added_by_presentation():
     from study.analysis import apa
 
-    res = run(table(good(n=8, k=4)))
+    res = run(tidy(scores(n=8, k=4)))
     assert "apa" not in res.to_dict()
     assert apa.lines(res) == {"omnibus": apa.omnibus_line(res), "sphericity": apa.sphericity_line(res),
                               "friedman": apa.friedman_line(res)}
@@ -181,6 +167,6 @@ def test_csv_errors(tmp_path):
 
 def test_bad_alpha_and_padjust_refused():
     with pytest.raises(UserError, match="--alpha"):
-        run(table(good()), alpha=1.5)
+        run(tidy(scores()), alpha=1.5)
     with pytest.raises(UserError, match="--padjust"):
-        run(table(good()), padjust="fdr")
+        run(tidy(scores()), padjust="fdr")

@@ -139,7 +139,7 @@ def test_connect_with_no_viewer_listening_exits_2(tmp_path, capsys):
 
 
 def test_view_opens_every_recording_with_the_default_blueprint(tmp_path, capsys):
-    from test_recording import write_session  # tests/ is on sys.path
+    from recording_env import write_session  # tests/ is on sys.path
 
     folder = tmp_path / "study"
     folder.mkdir()

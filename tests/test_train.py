@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from synthetic import make_dataset
+from synthetic import TINY, make_dataset, tiny_preset
 
 from leapt.data import EpisodeBatches, split_episodes
 from leapt.models import ModelConfig
@@ -13,17 +13,10 @@ from leapt.presets import TrainPreset
 from leapt.train import _NoBar, learning_rate, read_checkpoint, train
 from study.tasks import model_config, train_preset
 
-TINY = ModelConfig(channels=(8, 16, 16, 16), embed=32, hidden=64, s_dim=8, h_classes=8, heads=2, layers=1, max_len=8)
-
 
 @pytest.fixture(autouse=True)
 def _threads():
     torch.set_num_threads(1)
-
-
-def _preset(epochs, ckpt_every=1, lr=2e-3, lr_schedule="constant"):
-    return TrainPreset("test", 4, 3, epochs=epochs, pt_epochs=epochs, batch_size=4, lr=lr, ckpt_every=ckpt_every,
-                       bf16=False, lr_schedule=lr_schedule)
 
 
 class _StopAfter(_NoBar):
@@ -46,8 +39,8 @@ def test_overfits_tiny_dataset(tmp_path):
     (The total loss includes the entropy bonus and can go negative, so it is not the measure.)"""
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     idx = np.arange(4)
-    out = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(150, ckpt_every=150), tmp_path / "m.pt", seed=0)
-    first = train("leapt_gru", ds, idx, idx[:1], TINY, _preset(1), tmp_path / "first.pt", seed=0)
+    out = train("leapt_gru", ds, idx, idx[:1], TINY, tiny_preset(150, ckpt_every=150), tmp_path / "m.pt", seed=0)
+    first = train("leapt_gru", ds, idx, idx[:1], TINY, tiny_preset(1), tmp_path / "first.pt", seed=0)
     def rec(h):
         return h["train"]["rec_x"] + h["train"]["rec_y"]
 
@@ -61,13 +54,13 @@ def test_resume_continues_identically(tmp_path):
     tr, va = split_episodes(4, 0.25, seed=0)
     full = tmp_path / "full.pt"
     part = tmp_path / "part.pt"
-    train("baseline_s", ds, tr, va, TINY, _preset(4), full, seed=1)
-    train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1, epochs=2)
+    train("baseline_s", ds, tr, va, TINY, tiny_preset(4), full, seed=1)
+    train("baseline_s", ds, tr, va, TINY, tiny_preset(4), part, seed=1, epochs=2)
     # an interrupted run: the checkpoint says 2 of 4 epochs; fake that by relabelling the run length
     ck = torch.load(part, weights_only=True)
     ck["epochs"], ck["finished"] = 4, False
     torch.save(ck, part)
-    out = train("baseline_s", ds, tr, va, TINY, _preset(4), part, seed=1)
+    out = train("baseline_s", ds, tr, va, TINY, tiny_preset(4), part, seed=1)
     assert out["epoch"] == 4 and len(out["history"]) == 4
     a, b = read_checkpoint(full)["state_dict"], read_checkpoint(part)["state_dict"]
     for k in a:
@@ -80,7 +73,7 @@ def test_interrupted_run_resumes_to_the_same_weights(tmp_path, schedule):
     run's (the cosine rate is computed from the step, so the resumed run continues its curve)."""
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     tr, va = split_episodes(4, 0.25, seed=0)  # 3 training episodes: one step per epoch
-    preset = _preset(4, lr_schedule=schedule)
+    preset = tiny_preset(4, lr_schedule=schedule)
     full, part = tmp_path / "full.pt", tmp_path / "part.pt"
     train("baseline_s", ds, tr, va, TINY, preset, full, seed=1)
     with pytest.raises(KeyboardInterrupt):
@@ -94,13 +87,13 @@ def test_interrupted_run_resumes_to_the_same_weights(tmp_path, schedule):
 
 
 def test_cosine_rate_falls_from_lr_to_zero_and_constant_stays():
-    cos, const = _preset(4, lr=1e-3, lr_schedule="cosine"), _preset(4, lr=1e-3)
+    cos, const = tiny_preset(4, lr=1e-3, lr_schedule="cosine"), tiny_preset(4, lr=1e-3)
     rates = [learning_rate(cos, step, 100) for step in range(101)]
     assert rates[0] == pytest.approx(1e-3) and rates[50] == pytest.approx(5e-4) and rates[100] == pytest.approx(0.0)
     assert all(a > b for a, b in zip(rates, rates[1:], strict=False))
     assert {learning_rate(const, step, 100) for step in range(101)} == {1e-3}
     with pytest.raises(ValueError, match="lr_schedule 'step'.*constant, cosine"):
-        learning_rate(_preset(4, lr_schedule="step"), 0, 100)
+        learning_rate(tiny_preset(4, lr_schedule="step"), 0, 100)
 
 
 def test_a_cosine_run_trains_other_weights_than_a_constant_one(tmp_path):
@@ -108,7 +101,7 @@ def test_a_cosine_run_trains_other_weights_than_a_constant_one(tmp_path):
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     runs = {}
     for schedule in ("constant", "cosine"):
-        out = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(3, lr_schedule=schedule),
+        out = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, tiny_preset(3, lr_schedule=schedule),
                     tmp_path / f"{schedule}.pt", seed=0)
         runs[schedule] = read_checkpoint(tmp_path / f"{schedule}.pt")["state_dict"]
         assert out["preset"].get("lr_schedule", "constant") == schedule
@@ -118,14 +111,14 @@ def test_a_cosine_run_trains_other_weights_than_a_constant_one(tmp_path):
 def test_finished_run_is_not_retrained(tmp_path):
     ds = make_dataset(episodes=4, T=3, size=32, seed=0)
     p = tmp_path / "d.pt"
-    first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
+    first = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, tiny_preset(1), p)
     written = p.stat().st_mtime_ns
-    again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(1), p)
+    again = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, tiny_preset(1), p)
     # skipped, not retrained: a retrain would give the same checksum, but would rewrite the file
     assert again.get("skipped") is True and not first.get("skipped")
     assert p.stat().st_mtime_ns == written
     assert first["content_checksum"] == again["content_checksum"]
-    other = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, _preset(2), p)  # other settings: retrained
+    other = train("baseline_d", ds, np.arange(3), np.arange(3, 4), TINY, tiny_preset(2), p)  # other settings: retrained
     assert not other.get("skipped") and p.stat().st_mtime_ns != written
 
 

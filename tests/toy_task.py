@@ -152,8 +152,13 @@ class ToyBall(Task):
 
     # ---- the evaluation -----------------------------------------------------------------------
     @classmethod
-    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
-        return TestPlan("honest", reset_seed, {"colour": episode % 2}, "colour", [0, 1])
+    def test_block(cls) -> list[dict]:
+        return [{"colour": 0}, {"colour": 1}]
+
+    @classmethod
+    def test_plan(cls, cell: dict, reset_seed: int) -> TestPlan:
+        return TestPlan("honest", reset_seed, {"colour": cell["colour"]}, "colour", [0, 1],
+                        hidden=f"colour {cell['colour']}")
 
     def test_actor(self, plan: TestPlan):
         policy = self.session_policy()

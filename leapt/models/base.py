@@ -27,7 +27,7 @@ def flat_dim(specs: list[ModalitySpec]) -> int:
 class WorldModel(nn.Module):
     """Base class. Subclasses define ``loss(batch)`` and ``_belief(feat, prev, inputs)``."""
 
-    method: str = ""
+    method: str = ""  #: its name in the method registry (set by `leapt.models.build_model`)
     inference_kind: str = "gru"
 
     def __init__(self, specs: list[ModalitySpec], cfg: ModelConfig):

@@ -15,7 +15,6 @@ from leapt.spec import ModalitySpec
 
 
 class DeterministicModel(WorldModel):
-    method = "baseline_d"
     inference_kind = "bigru"
     deterministic = True  #: every particle is the same latent (LiveBelief computes one)
 

@@ -33,7 +33,6 @@ class LeaptModel(WorldModel):
 
     def __init__(self, specs: list[ModalitySpec], cfg: ModelConfig, inference_kind: str):
         self.inference_kind = inference_kind
-        self.method = "leapt_gru" if inference_kind == "gru" else "leapt_transformer"
         super().__init__(specs, cfg)
         c = cfg
         self.h_dim = c.h_groups * c.h_classes

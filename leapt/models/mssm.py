@@ -22,7 +22,6 @@ from leapt.spec import ModalitySpec
 class MSSMModel(WorldModel):
     """Baseline-S (``stochastic=True``) and, via :class:`DeterministicModel`, Baseline-D."""
 
-    method = "baseline_s"
     inference_kind = "bigru"
 
     def __init__(self, specs: list[ModalitySpec], cfg: ModelConfig):

@@ -91,7 +91,14 @@ def _mauchly(m: np.ndarray, n: int) -> tuple[float, float, int, float] | str:
 
 
 def _mauchly_chi2(w: float, nu: int, p: int) -> tuple[float, int, float]:
-    """Chi-square, df and p of Mauchly's W with the second-order term of R's `mauchly.test`.
+    """Chi-square, df and p of Mauchly's W (`mauchly_chi2` for one W)."""
+    chi2, dof, pr = mauchly_chi2(np.asarray(w, float), nu, p)
+    return float(chi2), dof, float(pr)
+
+
+def mauchly_chi2(w: np.ndarray, nu: int, p: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """Chi-square, df and p of Mauchly's W (an array of them: study.analysis.power tests
+    thousands at once) with the second-order term of R's `mauchly.test`.
 
     `nu` is the error df (n - 1) and `p` the number of orthonormal contrasts (k - 1). Like R
     (and unlike Anderson 2003, who writes 3p), the linear term of the correction uses the
@@ -100,10 +107,10 @@ def _mauchly_chi2(w: float, nu: int, p: int) -> tuple[float, int, float]:
     rho = 1 - (2 * p * p + p + 2) / (6 * p * nu)
     w2 = (p + 2) * (p - 1) * (p - 2) * (2 * p**3 + 6 * p * p + 3 * (p + 1) + 2) / (
         288 * (nu * p * rho) ** 2)
-    chi2 = -nu * rho * math.log(w)
+    chi2 = -nu * rho * np.log(w)
     dof = p * (p + 1) // 2 - 1
-    pr1, pr2 = float(sps.chi2.sf(chi2, dof)), float(sps.chi2.sf(chi2, dof + 4))
-    return chi2, dof, min(1.0, max(0.0, pr1 + w2 * (pr2 - pr1)))
+    pr1, pr2 = sps.chi2.sf(chi2, dof), sps.chi2.sf(chi2, dof + 4)
+    return chi2, dof, np.clip(pr1 + w2 * (pr2 - pr1), 0.0, 1.0)
 
 
 def sphericity(wide: pd.DataFrame, anova: Anova, alpha: float = 0.05) -> Sphericity:

@@ -6,12 +6,14 @@ printed without a leading zero; F, t, d and means keep it. p below .001 prints a
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from study.analysis.rm_results import RMAnalysis
 
 CONDITION_NAMES: dict[str, str] = {}
+PADJUST_NAMES = {"bonf": "Bonferroni", "holm": "Holm"}  #: the p adjustments by name
 
 
 def num(x: float, digits: int = 2) -> str:
@@ -49,15 +51,19 @@ def df_value(d: float) -> str:
     return str(int(round(d))) if abs(d - round(d)) < 1e-9 else num(d, 2)
 
 
+#: (threshold, mark) of the significance stars, strictest first
+STAR_LEVELS = ((0.001, "***"), (0.01, "**"), (0.05, "*"))
+
+
 def stars(p: float) -> str:
     """Significance stars for brackets: *** < .001, ** < .01, * < .05, ns otherwise."""
-    if p < 0.001:
-        return "***"
-    if p < 0.01:
-        return "**"
-    if p < 0.05:
-        return "*"
-    return "ns"
+    return next((mark for level, mark in STAR_LEVELS if p < level), "ns")
+
+
+def star_note(which: str = "p") -> str:
+    """The star levels as a note: '* p < .05, ** p < .01, *** p < .001' (`which` names the p)."""
+    return ", ".join(f"{mark} {which} < {bounded(level, 3).rstrip('0')}"
+                     for level, mark in reversed(STAR_LEVELS))
 
 
 def omnibus_line(res: RMAnalysis) -> str:
@@ -99,18 +105,55 @@ def display(label: str, names: dict[str, str] | None = None) -> str:
     return (names or CONDITION_NAMES).get(label, label)
 
 
-POSTHOC_HEADERS = ["Comparison", "M diff", "95% CI", "t", "df", "p (unc.)", "p (adj.)", "d_z"]
+#: the reading of BF10 (Jeffreys 1961, in the words of Lee & Wagenmakers 2013): lower bound, label
+EVIDENCE = ((100.0, "extreme"), (30.0, "very strong"), (10.0, "strong"), (3.0, "moderate"),
+            (1.0, "anecdotal"))
 
 
-def posthoc_rows(res: RMAnalysis, names: dict[str, str] | None = None) -> list[list[str]]:
-    """The paired t-test post-hoc table as strings, one row per pair."""
+def evidence(log10_bf: float) -> str:
+    """The reading of a Bayes factor: "moderate for H1", "anecdotal for H0", ... (BF10 = 1
+    exactly: "none either way")."""
+    if log10_bf == 0.0:
+        return "none either way"
+    side, x = ("H1", log10_bf) if log10_bf > 0 else ("H0", -log10_bf)
+    label = next(lbl for low, lbl in EVIDENCE if x >= math.log10(low))
+    return f"{label} for {side}"
+
+
+def bayes_factor(bf: float | None, log10_bf: float) -> str:
+    """BF10 for a table: 2 decimals from .01 to 1,000, otherwise a power of ten ("8.5e+47")."""
+    if bf is not None and 0.01 <= bf < 1000:
+        return f"{bf:.2f}"
+    e = math.floor(log10_bf)
+    return f"{10 ** (log10_bf - e):.1f}e{e:+03d}"
+
+
+def bayes_note(r: float = 0.707) -> str:
+    """What BF10 is and how it reads, for a table's note."""
+    return ("BF10 = JZS Bayes factor of the paired t-test (Cauchy prior on the standardised "
+            f"difference, r = {r}; Rouder et al. 2009): how many times likelier the data are "
+            "under a difference (H1) than under none (H0). Reading (Lee & Wagenmakers 2013): "
+            "BF10 of 1–3 anecdotal, 3–10 moderate, 10–30 strong, 30–100 very strong and > 100 "
+            "extreme evidence for H1; the same at 1/BF10 for H0 (1/3–1 anecdotal, 1/10–1/3 "
+            "moderate, 1/30–1/10 strong, 1/100–1/30 very strong, < 1/100 extreme)")
+
+
+POSTHOC_HEADERS = ["Comparison", "M diff", "95% CI", "t", "df", "p (unc.)", "p (adj.)", "d_z",
+                   "BF10", "Evidence"]
+
+
+def posthoc_rows(res: RMAnalysis, names: dict[str, str] | None = None,
+                 graded: bool = False) -> list[list[str]]:
+    """The paired t-test post-hoc table as strings, one row per pair; a significant adjusted p
+    is marked " *", or with `graded` by its level (:func:`stars`)."""
     rows = []
     for c in res.posthoc:
-        sig = " *" if c.significant else ""
+        sig = (" " + (stars(c.p_adj) if graded else "*")) if c.significant else ""
         rows.append([
             f"{display(c.a, names)} – {display(c.b, names)}", num(c.mean_diff, 3),
             f"[{num(c.ci95_low, 3)}, {num(c.ci95_high, 3)}]", num(c.t), str(c.df),
             p_cell(c.p_unc), p_cell(c.p_adj) + sig, num(c.cohen_dz),
+            bayes_factor(c.bf10, c.log10_bf10), evidence(c.log10_bf10),
         ])
     return rows
 

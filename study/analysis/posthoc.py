@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from study.analysis.bayes import log10_bf10
 from study.analysis.rm_results import Comparison, Friedman, WilcoxonComparison
 from study.errors import UserError
 
@@ -35,7 +36,8 @@ def adjust_p(p: list[float], method: str) -> list[float]:
 
 
 def paired_tests(wide: pd.DataFrame, padjust: str = "bonf", alpha: float = 0.05) -> list[Comparison]:
-    """All pairwise paired t-tests (a - b, in condition order) with adjusted p and d_z."""
+    """All pairwise paired t-tests (a - b, in condition order) with adjusted p, d_z and the JZS
+    Bayes factor BF10 (study.analysis.bayes)."""
     y = wide.to_numpy(float)
     n = y.shape[0]
     tcrit = float(sps.t.ppf(0.975, n - 1))
@@ -49,8 +51,10 @@ def paired_tests(wide: pd.DataFrame, padjust: str = "bonf", alpha: float = 0.05)
         rows.append([str(wide.columns[i]), str(wide.columns[j]), n, md, sd, se,
                      md - tcrit * se, md + tcrit * se, t, n - 1, p, md / sd])
     p_adj = adjust_p([r[10] for r in rows], padjust)
-    return [Comparison(*r[:11], p_adj=pa, cohen_dz=r[11], significant=bool(pa < alpha))
-            for r, pa in zip(rows, p_adj, strict=True)]
+    log_bf = log10_bf10([r[8] for r in rows], n)
+    return [Comparison(*r[:11], p_adj=pa, cohen_dz=r[11], significant=bool(pa < alpha),
+                       bf10=10.0 ** float(lb) if lb < 300 else None, log10_bf10=float(lb))
+            for r, pa, lb in zip(rows, p_adj, log_bf, strict=True)]
 
 
 def friedman(wide: pd.DataFrame, padjust: str = "bonf", alpha: float = 0.05) -> Friedman:

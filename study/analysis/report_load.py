@@ -53,6 +53,37 @@ def load_results(folder: Path, session: SessionManifest) -> pd.DataFrame:
     return df
 
 
+def load_trials(folder: Path, session: SessionManifest) -> pd.DataFrame | None:
+    """Read `trials.csv` (one row per exchange); None for a folder without one (a session
+    written before it existed). Its participants and tasks must be the manifest's."""
+    path = folder / "trials.csv"
+    if not path.is_file():
+        return None
+    try:
+        df = pd.read_csv(path, dtype={**results.dtypes(results.TRIAL_FIELDS), "agree": str, "practice": str},
+                         keep_default_na=False)
+    except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError, OSError) as err:
+        reason = " ".join(str(err).split())
+        raise UserError(f"{path} is not a readable trials table ({reason}); regenerate it with "
+                        "`leapt-study run` on the same folder.") from None
+    missing = [c for c in results.TRIAL_FIELDS if c not in df.columns]
+    if missing:
+        raise UserError(f"{path} lacks column(s) {', '.join(missing)}; regenerate it with `leapt-study run`.")
+    for col in ("agree", "practice"):
+        bad = ~df[col].isin(["True", "False"])
+        if bad.any():
+            raise UserError(f"{path}: column '{col}' holds {df[col][bad].iloc[0]!r} on line "
+                            f"{int(np.flatnonzero(bad.to_numpy())[0]) + 2}; it must be True or False.")
+        df[col] = df[col] == "True"
+    df["response_time"] = pd.to_numeric(df["response_time"], errors="coerce")
+    for col, allowed in (("participant", [p.id for p in session.participants]), ("task", session.tasks)):
+        extra = sorted(set(df[col]) - set(allowed))
+        if extra:
+            raise UserError(f"{path}: column '{col}' has {', '.join(extra[:3])} which session.json does "
+                            "not list; regenerate it with `leapt-study run`.")
+    return df
+
+
 def _check_labels(df: pd.DataFrame, session: SessionManifest, path: Path) -> None:
     """Participants, tasks and methods in the table must be those of the manifest."""
     known = {"participant": [p.id for p in session.participants],

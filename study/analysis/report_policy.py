@@ -1,7 +1,7 @@
 """The report's "Query policies" section (sessions with a query design): per task, the robot's
 per-episode measures by policy condition and human pose, a one-way repeated-measures ANOVA over
 the policy conditions per measure (and per method for the final robot-belief KL), and the
-issue-15 targets.
+query-policy targets.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cann
                    ("queries_asked", "queries asked"),
                    ("correct_action", "correct final action (share)"),
                    ("steps_to_act", "steps until the robot acts on one hypothesis (T if never)"))
-TARGET_TOLERANCE = 0.10  # issue 15: the model-driven policy within 10 % of the Bayes-driven one
+TARGET_TOLERANCE = 0.10  # the model-driven policy's target: within 10 % of the Bayes-driven one
 
 
 def _condition_roles(session: SessionManifest) -> dict[str, str]:
@@ -74,7 +74,7 @@ def _paired(res: RMAnalysis | None, wide: pd.DataFrame, a: str, b: str) -> tuple
 
 def _target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: dict[str, RMAnalysis],
                  roles: dict[str, str]) -> list[list[str]]:
-    """Issue 15's targets for one task: fewer useless queries than scripted (significant), not
+    """The query-policy targets of one task: fewer useless queries than scripted (significant), not
     worse on correct actions, within 10 % of the Bayes-driven policy on every measure."""
     rows = []
     s, m, b = roles.get("scripted"), roles.get("model"), roles.get("bayes")
@@ -107,7 +107,7 @@ def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: lis
     """The "Query policies" section (sessions with a query design): per task, the robot's
     per-episode measures by condition and human pose, a one-way repeated-measures ANOVA over the
     policy conditions for each measure (and for each method's final robot-belief KL), and the
-    issue-15 targets."""
+    query-policy targets."""
     if not session.query_design or "condition" not in df.columns:
         return []
     conditions = [c["id"] for c in session.design["conditions"]]
@@ -142,7 +142,7 @@ def _policy_task_blocks(df: pd.DataFrame, sub: pd.DataFrame, task: str, methods:
     blocks += _final_kl_blocks(df, task, methods, conditions, source, padjust)
     targets = _target_rows(df, task, conditions, results, roles)
     if targets:
-        blocks += [Block("heading", f"{title}: targets (issue 15)", level=3),
+        blocks += [Block("heading", f"{title}: targets", level=3),
                    Block("table", headers=["Target", "Measured", "Verdict"], rows=targets)]
     return blocks
 

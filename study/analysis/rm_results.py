@@ -118,6 +118,8 @@ class Comparison:
     p_adj: float
     cohen_dz: float
     significant: bool
+    bf10: float | None  # JZS Bayes factor (study.analysis.bayes); None where it exceeds a double
+    log10_bf10: float
 
 
 @dataclass

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import pandas as pd
 
+from study.analysis import cost
 from study.analysis.anova import descriptives, rm_anova, sphericity
 from study.analysis.posthoc import adjust_p, friedman, paired_tests
 from study.analysis.rm_results import Prepared, RMAnalysis
@@ -35,6 +36,8 @@ def analyze_prepared(prep: Prepared, padjust: str = "bonf", alpha: float = 0.05)
     adjust_p([], padjust)
     if not 0.0 < alpha < 1.0:
         raise UserError(f"--alpha must lie strictly between 0 and 1, got {alpha:g}.")
+    cost.announce(f"{prep.n} subjects x {prep.k} conditions: {cost.pairs(prep.k):,} pairwise "
+                  "comparisons (paired t, Wilcoxon, Bayes factor)", cost.rm_seconds(prep.n, prep.k))
     aov = rm_anova(prep.wide)
     sph = sphericity(prep.wide, aov, alpha)
     use_gg = (not sph.testable) or bool(sph.violated)
@@ -47,8 +50,9 @@ def analyze_prepared(prep: Prepared, padjust: str = "bonf", alpha: float = 0.05)
 def analyze(df: pd.DataFrame, dv: str, within: str, subject: str,
             order: list[str] | None = None, padjust: str = "bonf", alpha: float = 0.05,
             aggregation: str | None = None, missing: str = "drop",
-            source: str | None = None) -> RMAnalysis:
-    """Validate a tidy table, then run the whole one-way repeated-measures analysis."""
+            source: str | None = None, max_levels: int = cost.MAX_LEVELS) -> RMAnalysis:
+    """Validate a tidy table, then run the whole one-way repeated-measures analysis; a within
+    factor of more than `max_levels` levels is refused."""
     prep = prepare(df, dv, within, subject, order=order, aggregation=aggregation,
-                   missing=missing, source=source)
+                   missing=missing, source=source, max_levels=max_levels)
     return analyze_prepared(prep, padjust=padjust, alpha=alpha)

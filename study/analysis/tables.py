@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from study.analysis import cost
 from study.analysis.rm_results import Prepared
 from study.errors import UserError
 
@@ -196,9 +197,24 @@ def _check_matrix(wide: pd.DataFrame, dv: str, within: str, source: str | None,
             )
 
 
+def _check_levels(levels: list[str], within: str, max_levels: int, source: str | None) -> None:
+    """A within factor of more than `max_levels` levels is refused (its k(k - 1)/2 post-hocs)."""
+    if max_levels < 2:
+        raise UserError(f"--max-levels must be at least 2 (a within factor has two or more levels), "
+                        f"got {max_levels}.")
+    k = len(levels)
+    if k > max_levels:
+        raise UserError(
+            f"column '{within}' (--within) {_where(source)} has {k} levels, more than the "
+            f"{max_levels} a within factor may have ({cost.pairs(k):,} pairwise comparisons, "
+            f"{cost.duration(cost.rm_seconds(0, k))}); pass --max-levels {k} to allow them, or "
+            "check that --within names the condition column.")
+
+
 def prepare(df: pd.DataFrame, dv: str, within: str, subject: str,
             order: list[str] | None = None, aggregation: str | None = None,
-            missing: str = "drop", source: str | None = None) -> Prepared:
+            missing: str = "drop", source: str | None = None,
+            max_levels: int = cost.MAX_LEVELS) -> Prepared:
     """Validate a tidy table and turn it into a complete subjects x conditions matrix."""
     if aggregation not in AGGREGATIONS:
         raise UserError(f"aggregation must be one of none, mean; got {aggregation!r}.")
@@ -207,6 +223,7 @@ def prepare(df: pd.DataFrame, dv: str, within: str, subject: str,
     _check_columns(df, {"dv": dv, "within": within, "subject": subject}, source)
     _check_labels(df, subject, "subject", source)
     _check_labels(df, within, "within", source)
+    _check_levels(list(pd.unique(df[within].astype(str).str.strip())), within, max_levels, source)
     data = pd.DataFrame({
         subject: df[subject].astype(str).str.strip(),
         within: df[within].astype(str).str.strip(),

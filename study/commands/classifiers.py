@@ -7,7 +7,7 @@ from pathlib import Path
 
 from study.commands import print_help_action
 from study.errors import UserError
-from study.tasks import TASK_NAMES
+from study.registry import TASK_NAMES
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `evaluate` sub-command."""
-    from study.names import METHODS
-    from study.tasks import task_names
+    from leapt.config import METHODS
+    from study.registry import task_names
 
     p = sub.add_parser("evaluate", help="score the methods on test episodes (robot belief, visual PT, belief PT)",
                        description="Run test episodes under the paper's test conditions, score every method's "

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from study.commands import print_help_action
+from study.commands import print_help_action, table_row
 from study.errors import UserError
-from study.tasks import TASK_NAMES
+from study.registry import TASK_NAMES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,8 +34,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     vp.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
     vp.set_defaults(func=verify)
     p.set_defaults(func=print_help_action(p))
-
-
 
 
 def _tasks(value: str) -> tuple[str, ...]:
@@ -77,45 +75,71 @@ def _print_size(out: Path) -> int:
     return 0
 
 
+#: The columns of `models verify` (header, width; the numbers right-aligned): one line per
+#: held-out figure, the model's name, dtype and size on its first.
+VERIFY_COLUMNS = (("task", 14), ("model", 17), ("dtype", 8), ("MiB", 5), ("held-out figure", 15),
+                  ("sidecar", 9), ("now", 9), ("check", 5))
+VERIFY_RIGHT = (3, 5, 6)
+
+
+def verify_row(*cells: object) -> str:
+    """One line of the `models verify` table (its header too)."""
+    return table_row(cells, [w for _, w in VERIFY_COLUMNS], VERIFY_RIGHT)
+
+
 def verify(args: argparse.Namespace) -> int:
     """Load and check every shipped model; re-compute the held-out figures; print a table."""
     import torch
 
     from study.models import shipped
-    from study.tasks import make_task
 
     torch.set_num_threads(1)
     folder = Path(args.models)
     if not shipped.is_shipped(folder):
         raise UserError(f"{folder}: no shipped models here; run `make models` (or `leapt-study models export`)")
-    problems = []
-    print(f"{'task':<16}{'model':<20}{'dtype':<10}{'MiB':>6}  held-out (sidecar -> now)")
+    problems: list[str] = []
+    print(verify_row(*(h for h, _ in VERIFY_COLUMNS)))
     for task in _tasks(args.task):
-        t = make_task(task)
-        specs = t.modality_specs()
-        t.close()
-        sample = shipped.load_heldout(folder, task)
-        for name in shipped.WORLD_NAMES:
-            module, sidecar = shipped.load_world(folder, task, name, specs)
-            want = sidecar["heldout"]["sample"]["metrics"]
-            got = shipped.world_figures(module, sample, sidecar)
-            off = shipped.figures_agree(got, want)
-            if off:
-                problems.append(f"{task}/{name}: held-out {off} do not reproduce")
-            shown = ", ".join(f"{k} {want[k]:.3g}->{got.get(k, float('nan')):.3g}" for k in list(want)[:3])
-            print(f"{task:<16}{name:<20}{sidecar['weights']['dtype']:<10}{sidecar['weights']['bytes'] / 2**20:>6.2f}  {shown}")
-        for view in shipped.CLASSIFIER_VIEWS:
-            clf = shipped.load_classifier(folder, task, view)
-            acc, want = classifier_check(folder, task, view, clf)
-            if acc < want - shipped.ACCURACY_TOLERANCE:
-                problems.append(f"{task}/{shipped.classifier_name(view)}: accuracy {acc:.3f} on fresh held-out renders, sidecar {want:.3f}")
-            side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
-            print(f"{task:<16}{shipped.classifier_name(view):<20}{side['weights']['dtype']:<10}"
-                  f"{side['weights']['bytes'] / 2**20:>6.2f}  accuracy {want:.4f}->{acc:.4f}")
+        _verify_task(folder, task, problems)
+    print(f"(a figure agrees when |now - sidecar| <= {shipped.RTOL:g} x max(1, |sidecar|); a classifier's "
+          f"accuracy on fresh renders may fall {shipped.ACCURACY_TOLERANCE:g} below its sidecar's)")
     code = _print_size(folder)
     for p in problems:
         print(f"FAILED {p}; run `make models`")
     return 1 if problems else code
+
+
+def _verify_task(folder: Path, task: str, problems: list[str]) -> None:
+    """The rows of one task's models; what does not reproduce is added to `problems`."""
+    from study.models import shipped
+    from study.tasks import make_task
+
+    t = make_task(task)
+    specs = t.modality_specs()
+    t.close()
+    sample = shipped.load_heldout(folder, task)
+    for name in shipped.WORLD_NAMES:
+        module, sidecar = shipped.load_world(folder, task, name, specs)
+        want = sidecar["heldout"]["sample"]["metrics"]
+        got = shipped.world_figures(module, sample, sidecar)
+        off = shipped.figures_agree(got, want)
+        if off:
+            problems.append(f"{task}/{name}: held-out {off} do not reproduce")
+        model = (task, name, sidecar["weights"]["dtype"], f"{sidecar['weights']['bytes'] / 2**20:.2f}")
+        for i, k in enumerate(want):
+            print(verify_row(*(model if i == 0 else ("",) * 4), k, f"{want[k]:.4g}",
+                             f"{got.get(k, float('nan')):.4g}", "OFF" if k in off else "ok"))
+    for view in shipped.CLASSIFIER_VIEWS:
+        clf = shipped.load_classifier(folder, task, view)
+        acc, want_acc = classifier_check(folder, task, view, clf)
+        low = acc < want_acc - shipped.ACCURACY_TOLERANCE
+        if low:
+            problems.append(f"{task}/{shipped.classifier_name(view)}: accuracy {acc:.3f} on fresh held-out renders, "
+                            f"sidecar {want_acc:.3f}")
+        side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
+        print(verify_row(task, shipped.classifier_name(view), side["weights"]["dtype"],
+                         f"{side['weights']['bytes'] / 2**20:.2f}", "accuracy", f"{want_acc:.4f}", f"{acc:.4f}",
+                         "LOW" if low else "ok"))
 
 
 def classifier_check(folder: Path, task: str, view: str, clf) -> tuple[float, float]:

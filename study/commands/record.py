@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import signal
 from pathlib import Path
 
-from participants.keyboard import KeyboardParticipant
 from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
-from study.errors import UserError
+from study.errors import Stopped, UserError
 from study.outputs import check_output_file
-from study.session.dialogue import run_dialogue_episode, session_episode_seed, write_rows
-from study.session.protocol import MAX_EPISODES, MAX_SEED, id_problem
+from study.registry import study_task_names
+from study.session.protocol_checks import MAX_SEED, id_problem
+from study.session.protocol_schema import MAX_EPISODES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,10 +49,8 @@ def protocol_checksum(path: Path | None) -> str:
                         "--protocol file or leave it out") from err
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the live session; returns the exit code."""
-    from study.tasks import make_policy, make_task, study_task_names
-
+def check_args(args: argparse.Namespace) -> tuple[Path, Path, Path]:
+    """Refuse bad arguments before any work; returns the key log, results and view paths."""
     if args.task not in study_task_names():
         raise UserError(f"--task {args.task!r} cannot be recorded live; use one of {', '.join(study_task_names())}")
     if not 1 <= args.episodes <= MAX_EPISODES:
@@ -68,6 +67,16 @@ def run(args: argparse.Namespace) -> int:
     for path in (out, csv_path, view_path):
         check_output_file(path, "--out" if path == out else f"--out {out}: the file beside it,",
                           force=args.force, create_parent=True)
+    return out, csv_path, view_path
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the live session; returns the exit code."""
+    out, csv_path, view_path = check_args(args)
+    from participants.keyboard import KeyboardParticipant
+    from study.session.dialogue import run_dialogue_episode, session_episode_seed, write_rows
+    from study.tasks import make_policy, make_task
+
     if args.force:
         csv_path.unlink(missing_ok=True)
     seeds = [session_episode_seed(args.seed, e) for e in range(args.episodes)]
@@ -94,6 +103,12 @@ def run(args: argparse.Namespace) -> int:
     except EOFError as err:
         finished = f"the {done} finished episode(s) in {csv_path}" if done else "no episode finished"
         raise UserError(f"{err}; the answers given are kept in {out}, {finished}") from err
+    except KeyboardInterrupt as err:
+        if isinstance(err, Stopped):
+            raise
+        finished = f"the {done} finished episode(s) in {csv_path}" if done else "no episode finished"
+        raise Stopped(f"interrupted: every answer given is kept in {out}, {finished}; record again with "
+                      "--force to start over", signal.SIGINT) from None
     finally:
         person.close()
         task.close()

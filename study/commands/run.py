@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 from pathlib import Path
 
 DEFAULT_MODELS = "models/pilot"
@@ -41,12 +42,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: What Ctrl-C says before the session touches its folder (imports, protocol, key logs, viewer).
+NOTHING_WRITTEN = "stopped by SIGINT before the session started: nothing was written; run the same command again to start it"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the study; print where the recordings and report are and how to open them."""
-    from study.errors import UserError
-    from study.recording.viewer import grpc_url, spawn_viewer, viewer_listening
-    from study.session.protocol import MAX_SEED
-    from study.session.runner import run_study
+    """Run the study; print where the recordings and report are and how to open them.
+
+    The protocol's path, TOML and schema are checked first, before any heavy import (torch,
+    SciPy, Rerun, MuJoCo: seconds), then the rest of it with the task classes; only then are the
+    session's libraries imported. Ctrl-C before the session starts says that nothing was
+    written; once it has started, `study.session.folder.clean_stop` says what was kept."""
+    from study.errors import Stopped, UserError
+    from study.session.protocol_checks import MAX_SEED
+    from study.session.protocol_schema import check_schema
 
     if not 1 <= args.jobs <= 256:
         raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
@@ -54,6 +63,28 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be within 0..{MAX_SEED}, got {args.seed}")
     if args.address is not None and args.executor != "ray":
         raise UserError(f"--address {args.address} needs --executor ray; add it or leave out --address")
+    try:
+        check_schema(args.protocol)
+        out = _run(args)
+    except KeyboardInterrupt as err:
+        if isinstance(err, Stopped):
+            raise
+        raise Stopped(NOTHING_WRITTEN, signal.SIGINT) from None
+    n = len(list(Path(out).glob("*.rrd")))
+    print(f"recordings: {out}/ ({n} .rrd files, results.csv, session.json)")
+    print(f"open them in the viewer: .venv/bin/leapt-study view {out}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> Path:
+    """The rest of the protocol's check, the heavy imports and the session; returns its folder."""
+    from study.errors import UserError
+    from study.session.protocol import load_protocol
+
+    protocol = load_protocol(args.protocol)  # the task-declared tables (imports MuJoCo)
+    from study.recording.viewer import grpc_url, spawn_viewer, viewer_listening
+    from study.session.runner import run_study
+
     if args.executor == "ray":
         from study.session.executors import require_ray
 
@@ -67,12 +98,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.viewer:
         stream, _proc = spawn_viewer()  # its own process group: the window stays open after the run
         print(f"streaming live to the Rerun viewer at {stream}")
-    out = run_study(args.protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
-                    seed=args.seed, checkpoints=args.models, stream=stream, executor=args.executor,
-                    address=args.address)
-    n = len(list(Path(out).glob("*.rrd")))
-    print(f"recordings: {out}/ ({n} .rrd files, results.csv, session.json)")
-    if not args.no_report:
-        print(f"report: {out}/report.html (and report.md)")
-    print(f"open them in the viewer: .venv/bin/leapt-study view {out}")
-    return 0
+    # the session prints `report: ...` itself when it writes one
+    return run_study(protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
+                     seed=args.seed, checkpoints=args.models, stream=stream, executor=args.executor,
+                     address=args.address)

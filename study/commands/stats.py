@@ -6,14 +6,14 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from study.analysis import apa
-from study.analysis.posthoc import PADJUST_METHODS
-from study.analysis.rm_results import SCHEMA, RMAnalysis
-from study.analysis.stats import analyze
-from study.analysis.tables import read_csv
+from study.commands import PADJUST_CHOICES
 from study.errors import UserError
 from study.outputs import atomic_write, check_output_file
+
+if TYPE_CHECKING:
+    from study.analysis.rm_results import RMAnalysis
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dv", required=True, help="column holding the dependent variable")
     p.add_argument("--within", required=True, help="column holding the condition label")
     p.add_argument("--subject", required=True, help="column holding the subject id")
-    p.add_argument("--padjust", choices=PADJUST_METHODS, default="bonf",
+    p.add_argument("--padjust", choices=PADJUST_CHOICES, default="bonf",
                    help="p adjustment for the post-hocs (default: bonf)")
     p.add_argument("--alpha", type=float, default=0.05, help="significance level (default .05)")
     p.add_argument("--order", help="comma-separated condition order (default: first seen)")
@@ -38,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="average several rows per subject x condition (default: refuse them)")
     p.add_argument("--missing", choices=["drop", "error"], default="drop",
                    help="subjects with a missing condition: drop and report (default) or refuse")
+    p.add_argument("--max-levels", type=int, default=None, metavar="N",
+                   help="allow a within factor of up to N levels (default 50; its N(N-1)/2 "
+                   "post-hocs grow fast)")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.add_argument("--out", help="write the output to this file instead of standard output "
                    "(an existing file only if an earlier `stats` wrote it, or with --force)")
@@ -47,6 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def render_text(res: RMAnalysis) -> str:
     """The analysis as readable plain-text tables."""
+    from study.analysis import apa
+
     prep = res.prepared
     parts = [
         f"{prep.source or 'input'}: {prep.dv} by {prep.within} "
@@ -73,6 +78,8 @@ def render_text(res: RMAnalysis) -> str:
 
 def _earlier_output(path: Path) -> bool:
     """True when `path` holds what an earlier `leapt-study stats` wrote (JSON or text)."""
+    from study.analysis.rm_results import SCHEMA
+
     try:
         if path.stat().st_size > 50_000_000:
             return False
@@ -89,6 +96,10 @@ def _earlier_output(path: Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Read, validate, analyse, print."""
+    from study.analysis import apa
+    from study.analysis.cost import MAX_LEVELS
+    from study.analysis.tables import prepare, read_csv
+
     if args.out:
         out = Path(args.out)
         if out.exists() and Path(args.file).exists() and out.resolve() == Path(args.file).resolve():
@@ -96,9 +107,12 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(out, "--out", force=args.force, ours=out.is_file() and _earlier_output(out))
     df = read_csv(args.file)
     order = [o.strip() for o in args.order.split(",")] if args.order else None
-    res = analyze(df, args.dv, args.within, args.subject, order=order, padjust=args.padjust,
-                  alpha=args.alpha, aggregation=args.aggregate, missing=args.missing,
-                  source=args.file)
+    prep = prepare(df, args.dv, args.within, args.subject, order=order, aggregation=args.aggregate,
+                   missing=args.missing, source=args.file,
+                   max_levels=MAX_LEVELS if args.max_levels is None else args.max_levels)
+    from study.analysis.stats import analyze_prepared  # SciPy: only once the input is accepted
+
+    res = analyze_prepared(prep, padjust=args.padjust, alpha=args.alpha)
     text = (json.dumps({**res.to_dict(), "apa": apa.lines(res)}, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
             if args.json else render_text(res))
     if args.out:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from study.tasks import TASK_NAMES
+from study.commands import text_table
+from study.registry import TASK_NAMES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,14 +27,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_list(args: argparse.Namespace) -> int:
-    from study.tasks import task_class
+    """The tasks as one aligned table, then each task's full vocabulary and actions."""
+    import textwrap
 
-    for name in TASK_NAMES:
-        cls = task_class(name)
-        print(f"{name}: T={cls.T}  label={cls.label_name} {list(cls.label_classes)}")
-        print(f"  queries: {list(cls.vocab.queries)}")
-        print(f"  answers: {list(cls.vocab.answers)}")
-        print(f"  robot actions: {list(cls.robot_actions)}")
+    from study.tasks import CAMERAS, task_class
+
+    classes = [task_class(name) for name in TASK_NAMES]
+    print(text_table(
+        ("task", "name", "T", "study task", "hidden label", "classes", "queries", "answers", "robot actions"),
+        [(n, c.display_name, c.T, "yes" if c.study_task else "no", c.label_name, len(c.label_classes),
+          len(c.vocab.queries), len(c.vocab.answers), len(c.robot_actions)) for n, c in zip(TASK_NAMES, classes, strict=True)],
+        right=(2, 5, 6, 7, 8)))
+    print(f"\nEvery task renders the cameras {', '.join(CAMERAS)}.")
+    for name, cls in zip(TASK_NAMES, classes, strict=True):
+        print(f"\n{name}")
+        for what, values in (("classes", cls.label_classes), ("queries", cls.vocab.queries),
+                             ("answers", cls.vocab.answers), ("robot actions", cls.robot_actions)):
+            print(textwrap.fill(", ".join(map(str, values)), width=100, initial_indent=f"  {what:<15}",
+                                subsequent_indent=" " * 17, break_on_hyphens=False))
     return 0
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from leapt import config
+from leapt import methods
 from study.errors import UserError
 
-METHOD_CHOICES = ("all", *config.METHODS, config.PERSPECTIVE)
+METHOD_CHOICES = methods.Names(lambda: ("all", *methods.TRAINABLE))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-resume", action="store_true", help="start from scratch even if a checkpoint exists")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: on a shared 2-core CPU two threads ran 13x slower)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, interrupted=interrupted)
+
+
+def interrupted(args: argparse.Namespace) -> str:
+    """What Ctrl-C keeps: the checkpoints saved every few epochs, from which a run resumes."""
+    out = args.out or f"checkpoints/{args.task}"
+    again = "run the same command again without --no-resume" if args.no_resume else "run the same command again"
+    return f"interrupted: the checkpoints saved so far are kept in {out}; {again} to resume from them"
 
 
 def run(args: argparse.Namespace) -> int:

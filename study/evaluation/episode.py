@@ -123,8 +123,8 @@ def evaluate_episode(task: Any, scratch: Any, plan: TestPlan, episode: int, meth
     name = task.name
 
     def row(method: str, t: int, measure: str, value: float) -> None:
-        out.rows.append({"task": name, "condition": plan.condition, "method": method, "episode": episode,
-                         "step": t, "measure": measure, "value": float(value)})
+        out.rows.append({"task": name, "condition": plan.condition, "hidden": plan.hidden, "method": method,
+                         "episode": episode, "step": t, "measure": measure, "value": float(value)})
 
     _reference_rows(row, records, hyps, classifiers, k, n)
     for i, (m, lb) in enumerate(methods.items()):

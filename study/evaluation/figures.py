@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import ChainMap
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -11,8 +13,9 @@ from study import names
 from study.evaluation.episode import KL_MEASURES, LIMIT
 from study.tasks import task_names
 
-LABELS = {**{m: names.DISPLAY[m] for m in names.METHODS}, LIMIT: "exact sampler (N)"}
-COLOURS = {**{m: names.hex_colour(m) for m in names.METHODS}, LIMIT: "0.4"}
+#: per method (live views of the method registry) and the exact sampler: label and colour
+LABELS: Mapping[str, str] = ChainMap({LIMIT: "exact sampler (N)"}, names.METHOD_DISPLAY)
+COLOURS: Mapping[str, str] = ChainMap({LIMIT: "0.4"}, names.METHOD_HEX)
 ROW_TITLES = {"robot_belief": "robot belief", "visual_pt": "visual PT", "belief_pt": "belief PT"}
 
 

@@ -1,7 +1,13 @@
-"""The evaluation's test conditions: each test episode's plan and its play with honest answers."""
+"""The evaluation's test conditions: each test episode's plan and its play with honest answers.
+
+Test plans walk each task's hidden states in whole blocks (`Task.test_block`), every block in its
+own seeded order: any whole number of blocks holds every hidden state equally often, so a figure
+never depends on which states a seed happened to draw.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,12 +17,29 @@ from study.tasks import task_class, task_names
 from study.tasks.base import TestPlan
 
 
+def block_size(task_name: str) -> int:
+    """How many episodes one whole block of the task's hidden states takes."""
+    return len(task_class(task_name).test_block())
+
+
+def whole_blocks(task_name: str, episodes: int) -> int:
+    """`episodes` rounded up to whole blocks of the task (at least one block)."""
+    n = block_size(task_name)
+    return max(1, math.ceil(episodes / n)) * n
+
+
 def episode_plan(task_name: str, episode: int, seed: int) -> TestPlan:
-    """The paper's test condition for `episode` (balanced over the hidden states by the task)."""
+    """The paper's test condition for `episode`: cell ``episode % n`` of block ``episode // n`` in
+    that block's seeded order (n = the task's block size)."""
     if task_name not in task_names():
         raise ValueError(f"unknown task {task_name!r}; expected one of {list(task_names())}")
-    reset_seed = int(np.random.SeedSequence([seed, 1000 + task_names().index(task_name), episode]).generate_state(1)[0])
-    return task_class(task_name).test_plan(episode, reset_seed)
+    cls = task_class(task_name)
+    cells = cls.test_block()
+    block, position = divmod(episode, len(cells))
+    key = 1000 + task_names().index(task_name)
+    order = np.random.default_rng(np.random.SeedSequence([seed, key, 7919, block])).permutation(len(cells))
+    reset_seed = int(np.random.SeedSequence([seed, key, episode]).generate_state(1)[0])
+    return cls.test_plan(cells[int(order[position])], reset_seed)
 
 
 @dataclass

@@ -19,7 +19,7 @@ from study import names, results
 from study.evaluation import metrics
 from study.evaluation.episode import INSTRUMENT, LIMIT, ClassifierLike, MethodLike, evaluate_episode
 from study.evaluation.figures import write_figures
-from study.evaluation.plans import episode_plan
+from study.evaluation.plans import block_size, episode_plan, whole_blocks
 from study.evaluation.targets import targets_markdown
 from study.models.store import check_folder, load_classifier, load_module, load_task_models
 from study.tasks import TASK_NAMES, make_task
@@ -27,6 +27,8 @@ from study.tasks import TASK_NAMES, make_task
 METHODS = names.METHODS
 TASKS = TASK_NAMES  # the project's tasks (the default of an evaluation)
 FIELDS = results.EVALUATION_FIELDS
+#: the test plans' version in meta.json: whole blocks of hidden states, each in a seeded order
+PLAN_VERSION = "balanced-blocks"
 
 MethodFactory = Callable[[str, Any], dict[str, MethodLike]]  # (task name, task) -> {method: object}
 ClassifierFactory = Callable[[str], dict[str, ClassifierLike]]  # task name -> {"world": c, "ego": c}
@@ -48,7 +50,7 @@ class EvalConfig:
     #: raw folder); d_chi and the classifiers always come from `checkpoints`
     world_models: Path | None = None
     figure_task: str = "fetch_tool"  # the task of the paper's PCA figure and qualitative sample sheet
-    sheet_episode: int = 2  # its episode on the sheet (Fetch-Tool's instruction 2: brown table)
+    sheet_hidden: str = "brown_table"  # the hidden state of the sheet's episode (its first episode)
     progress: bool = True
     #: belief-PT human streams: "dialogue" (the task's rule, with the dialogue; default), "silent"
     #: (the task's rule, no dialogue) or "shared" (every robot input, the task's rule ignored)
@@ -121,6 +123,7 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     classifier_factory = classifier_factory or stored_classifiers(cfg)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    episodes_per_task = rounded_episodes(cfg)
     rows: list[dict] = []
     latents: dict[str, list[tuple[int, int, np.ndarray]]] = {}
     sheet: dict = {}
@@ -130,11 +133,14 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
         try:
             methods = method_factory(task_name, task)
             clfs = classifier_factory(task_name)
-            for e in _progress(range(cfg.episodes), cfg.episodes, task_name, cfg.progress):
+            n_episodes = episodes_per_task[task_name]
+            sheet_done = False
+            for e in _progress(range(n_episodes), n_episodes, task_name, cfg.progress):
                 plan = episode_plan(task_name, e, cfg.seed)
+                on_sheet = task_name == cfg.figure_task and not sheet_done and plan.hidden == cfg.sheet_hidden
+                sheet_done |= on_sheet
                 res = evaluate_episode(task, scratch, plan, e, methods, clfs, cfg.particles, cfg.seed,
-                                       keep_latents=task_name == cfg.figure_task,
-                                       keep_sheet=task_name == cfg.figure_task and e == min(cfg.sheet_episode, cfg.episodes - 1),
+                                       keep_latents=task_name == cfg.figure_task, keep_sheet=on_sheet,
                                        human_inputs=cfg.human_inputs)
                 rows += res.rows
                 for m, zs in res.latents.items():
@@ -152,6 +158,7 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     summary = summary_markdown(rows, cfg)
     (out / "summary.md").write_text(summary, encoding="utf-8")
     meta = {"tasks": list(cfg.tasks), "methods": list(cfg.methods), "episodes": cfg.episodes,
+            "episodes_per_task": episodes_per_task, "plan": PLAN_VERSION,
             "human_inputs": cfg.human_inputs,
             "particles": cfg.particles, "seed": cfg.seed, "eps": metrics.EPS,
             "checkpoints": str(cfg.checkpoints),
@@ -161,6 +168,18 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
             "figures": [str(p) for p in written]}
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return {"rows": rows, "csv": out / "results.csv", "figures": written, "summary": summary, "meta": meta}
+
+
+def rounded_episodes(cfg: EvalConfig) -> dict[str, int]:
+    """Episodes per task: `cfg.episodes` rounded up to whole blocks of the task's hidden states,
+    saying so where it rounds (a partial block would weigh some hidden states more)."""
+    out = {t: whole_blocks(t, cfg.episodes) for t in cfg.tasks}
+    for t, n in out.items():
+        if n != cfg.episodes:
+            blocks = n // block_size(t)
+            print(f"{t}: {cfg.episodes} episodes rounded up to {n}, {blocks} whole block{'s' * (blocks > 1)} "
+                  f"of its {block_size(t)} hidden states", flush=True)
+    return out
 
 
 def write_csv(rows: list[dict], path: Path) -> Path:
@@ -175,11 +194,19 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
 
     df = pd.DataFrame(rows)
     order = [*cfg.methods, LIMIT]
-    lines = [f"episodes {cfg.episodes} per task, N = {cfg.particles} samples, ε = {metrics.EPS}, seed {cfg.seed}", ""]
+    per_task = ", ".join(f"{t} {df[df.task == t].episode.nunique()}" for t in cfg.tasks)
+    lines = [f"episodes per task (whole blocks of hidden states): {per_task}; N = {cfg.particles} samples, "
+             f"ε = {metrics.EPS}, seed {cfg.seed}", ""]
     kl = df[df.measure.str.endswith("_kl")]
     mean = kl.groupby(["task", "measure", "method"])["value"].mean().unstack()
     mean = mean[[m for m in order if m in mean.columns]]
     lines += ["## Mean KL over steps and episodes", "", _md(mean.reset_index()), ""]
+    lines += ["## Per hidden state (mean over its episodes and their steps)", ""]
+    for (task, measure), g in kl.groupby(["task", "measure"], sort=False):
+        tab = g.groupby(["condition", "hidden", "method"])["value"].mean().unstack()
+        tab = tab[[m for m in order if m in tab.columns]]
+        n = g.groupby(["condition", "hidden"]).episode.nunique().rename("episodes")
+        lines += [f"### {task} / {measure}", "", _md(tab.join(n).reset_index()), ""]
     lines += ["## Per step (mean over episodes)", ""]
     for (task, measure), g in kl.groupby(["task", "measure"], sort=False):
         tab = g.groupby(["step", "method"])["value"].mean().unstack()
@@ -204,7 +231,8 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
         lines += [f"## False-Belief accuracy at the last step (t = {int(fb.step.max())})", "",
                   _md(acc[[m for m in cfg.methods if m in acc.columns]].reset_index()), ""]
 
-    lines += ["## Targets of the science issue (this run)", "", targets_markdown([df]), ""]
+    lines += ["## Targets (this run; 95 % bootstrap CI over episodes, resampled within hidden states)", "",
+              targets_markdown([df]), ""]
     return "\n".join(lines)
 
 

@@ -1,30 +1,45 @@
 """The science issue's targets, computed from `leapt-study evaluate` results, and their spread
 over training seeds (one results.csv per seed: mean ± sd).
 
-- belief-PT gap: each LEAPT model's mean belief-PT KL over steps and episodes minus the
-  exact-sampler limit's (targets: ≤ 0.2 Fetch-Tool and False-Belief, ≤ 0.5 Table-Assembly);
+- belief-PT gap: each contender's (a method that is not a baseline: the LEAPT models) mean
+  belief-PT KL over steps and episodes minus the exact-sampler limit's (targets: ≤ 0.2
+  Fetch-Tool and False-Belief, ≤ 0.5 Table-Assembly);
 - LEAPT wins: among the (episode, step) pairs where the Bayes belief has more than one class
-  (the exact-sampler row is > 0 there), the share where the better LEAPT model's belief-PT KL is
-  below both baselines' (target ≥ 80 %);
-- False-Belief per-stream accuracy at the last step, switched and not switched (LEAPT ≥ 0.95,
-  baselines < 0.6 when switched).
+  (the exact-sampler row is > 0 there), the share where the better contender's belief-PT KL is
+  below every baseline's (target ≥ 80 %);
+- False-Belief per-stream accuracy at the last step, switched and not switched (contenders
+  ≥ 0.95, baselines < 0.6 when switched).
+
+Which methods are baselines is their registry entries' say (`leapt.methods`: `baseline`), never
+their names.
+
+Each figure carries a 95 % bootstrap CI over episodes (`study.evaluation.uncertainty`); the
+verdict is "met" or "missed" only where the CI of the mean over seeds lies wholly on one side of
+the target, "undecided" where it straddles it.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from leapt.methods import BASELINES, CONTENDERS
 from study.evaluation.episode import LIMIT  # the exact-sampler row
-from study.names import METHODS
+from study.evaluation.uncertainty import (
+    BOOTSTRAP_DRAWS,
+    Target,
+    bootstrap_draws,
+    interval,
+    verdict,
+    wins,
+)
 from study.tasks import task_class
 
-LEAPT = tuple(m for m in METHODS if m.startswith("leapt_"))
-BASELINES = tuple(m for m in METHODS if m.startswith("baseline_"))
 WIN_TARGET = 0.8
-FB_LEAPT, FB_BASELINE = 0.95, 0.6
+FB_CONTENDER, FB_BASELINE = 0.95, 0.6  # per-stream accuracy: contenders at least, baselines (switched) below
 
 
 def target_figures(df: pd.DataFrame) -> dict[str, float]:
@@ -33,16 +48,13 @@ def target_figures(df: pd.DataFrame) -> dict[str, float]:
     bp = df[df.measure == "belief_pt_kl"]
     for task, g in bp.groupby("task"):
         limit = g[g.method == LIMIT].value.mean()
-        for m in LEAPT:
+        for m in CONTENDERS:
             if (g.method == m).any():
                 out[f"{task}/gap/{m}"] = float(g[g.method == m].value.mean() - limit)
         wide = g.pivot_table(index=["episode", "step"], columns="method", values="value")
-        if all(c in wide.columns for c in (*LEAPT, *BASELINES, LIMIT)):
-            multi = wide[wide[LIMIT] > 0]
-            if len(multi):
-                best = multi[list(LEAPT)].min(axis=1)
-                wins = (best < multi["baseline_s"]) & (best < multi["baseline_d"])
-                out[f"{task}/wins"] = float(wins.mean())
+        won = wins(wide[wide[LIMIT] > 0], CONTENDERS, BASELINES) if LIMIT in wide.columns else None
+        if won is not None and len(won):
+            out[f"{task}/wins"] = float(won.mean())
     fb = df[(df.measure == "fb_cond_accuracy")]
     if len(fb):
         for task, per_task in fb.groupby("task"):
@@ -58,45 +70,81 @@ def gap_target(task: str) -> float:
     return task_class(task).gap_target
 
 
-def _missed(by: float) -> str:
-    # a miss under 0.01 keeps its third decimal: "missed by 0.00" would read as met
-    return f"missed by {by:.3f}" if by < 0.01 else f"missed by {by:.2f}"
+def target_of(key: str) -> Target | None:
+    """The target a figure ``task/kind/...`` is held to (None: reported without a target)."""
+    task, kind, *rest = key.split("/")
+    if kind == "gap":
+        return Target(gap_target(task), upper=True)
+    if kind == "wins":
+        return Target(WIN_TARGET, upper=False)
+    cond, method = rest
+    if method in CONTENDERS:
+        return Target(FB_CONTENDER, upper=False)
+    if cond == "switched":
+        return Target(FB_BASELINE - 1e-9, upper=True)  # "below 0.6": 0.6 itself misses
+    return None
 
 
 def _verdict(key: str, mean: float) -> str:
-    task, kind, *rest = key.split("/")
-    if kind == "gap":
-        target = gap_target(task)
-        return "met" if mean <= target else _missed(mean - target)
-    if kind == "wins":
-        return "met" if mean >= WIN_TARGET else _missed(WIN_TARGET - mean)
-    cond, method = rest
-    if method in LEAPT:
-        return "met" if mean >= FB_LEAPT else _missed(FB_LEAPT - mean)
-    if cond == "switched":
-        return "met" if mean < FB_BASELINE else _missed(mean - FB_BASELINE + 1e-9)
-    return "(no target)"
+    """The verdict on a figure known without sampling error (its CI is the point itself)."""
+    return verdict(target_of(key), mean, mean, mean)
+
+
+@dataclass
+class TargetRow:
+    """One target figure over evaluations (one per training seed): each seed's value and 95 % CI,
+    mean ± sd over seeds, the CI of that mean (episodes resampled in every seed) and the verdict."""
+
+    key: str
+    per_seed: list[tuple[float, float, float] | None]
+    mean: float
+    sd: float
+    low: float
+    high: float
+    verdict: str
+    seeds_met: int = 0  # seeds whose own CI is wholly on the target's side
+
+
+def target_rows(results: list[pd.DataFrame], draws: int = BOOTSTRAP_DRAWS) -> list[TargetRow]:
+    """Every target figure of the given evaluations, with its uncertainty and verdict."""
+    per = [bootstrap_draws(df, CONTENDERS, BASELINES, draws, seed=i) for i, df in enumerate(results)]
+    rows = []
+    for key in sorted(set().union(*per)):
+        have = [p[key] for p in per if key in p]
+        values = np.array([v for v, _ in have])
+        mean_draws = np.mean([d for _, d in have], axis=0)  # a draw with a NaN in any seed is dropped
+        low, high = interval(mean_draws)
+        mean = float(values.mean())
+        sd = float(values.std(ddof=1)) if len(values) > 1 else float("nan")
+        cells = [(p[key][0], *interval(p[key][1])) if key in p else None for p in per]
+        met = sum(c is not None and verdict(target_of(key), *c) == "met" for c in cells)
+        rows.append(TargetRow(key, cells, mean, sd, low, high, verdict(target_of(key), mean, low, high), met))
+    return rows
+
+
+def _target_text(key: str) -> str:
+    t = target_of(key)
+    return "–" if t is None else f"{'≤' if t.upper else '≥'} {round(t.bound + (1e-9 if t.upper else 0), 3):g}"
 
 
 def targets_markdown(results: list[pd.DataFrame], labels: list[str] | None = None) -> str:
-    """A table of every target figure: mean ± sd over the given evaluations (one per seed)."""
-    figs = [target_figures(df) for df in results]
-    keys = sorted(set().union(*figs))
-    labels = labels or [f"run {i + 1}" for i in range(len(figs))]
-    lines = ["| figure | " + " | ".join(labels) + " | mean ± sd | target |",
-             "|" + " --- |" * (len(figs) + 3)]
-    for k in keys:
-        vals = np.array([f.get(k, np.nan) for f in figs], dtype=float)
-        mean = float(np.nanmean(vals))
-        sd = float(np.nanstd(vals, ddof=1)) if np.isfinite(vals).sum() > 1 else float("nan")
-        per = " | ".join("–" if not np.isfinite(v) else f"{v:.3f}" for v in vals)
-        spread = f"{mean:.3f} ± {sd:.3f}" if np.isfinite(sd) else f"{mean:.3f}"
-        lines.append(f"| {k} | {per} | {spread} | {_verdict(k, mean)} |")
+    """A table of every target figure: each evaluation's value [95 % CI], mean ± sd over them, the
+    CI of the mean, the target and the verdict."""
+    rows = target_rows(results)
+    labels = labels or [f"run {i + 1}" for i in range(len(results))]
+    lines = ["| figure | " + " | ".join(labels) + " | mean ± sd | 95 % CI of the mean | target | verdict |",
+             "|" + " --- |" * (len(labels) + 5)]
+    for r in rows:
+        per = " | ".join("–" if c is None else f"{c[0]:.3f} [{c[1]:.3f}, {c[2]:.3f}]" for c in r.per_seed)
+        spread = f"{r.mean:.3f} ± {r.sd:.3f}" if np.isfinite(r.sd) else f"{r.mean:.3f}"
+        lines.append(f"| {r.key} | {per} | {spread} | [{r.low:.3f}, {r.high:.3f}] | {_target_text(r.key)} | {r.verdict} |")
     return "\n".join(lines)
 
 
-def kl_markdown(results: list[pd.DataFrame], methods: tuple[str, ...] = (*LEAPT, *BASELINES, LIMIT)) -> str:
-    """Mean KL over steps and episodes per task × measure × method: mean ± sd over evaluations."""
+def kl_markdown(results: list[pd.DataFrame], methods: tuple[str, ...] | None = None) -> str:
+    """Mean KL over steps and episodes per task × measure × method (default: every registered
+    method, then the exact sampler): mean ± sd over evaluations."""
+    methods = (*CONTENDERS, *BASELINES, LIMIT) if methods is None else methods
     per = [df[df.measure.str.endswith("_kl")].groupby(["task", "measure", "method"]).value.mean() for df in results]
     table = pd.concat(per, axis=1)
     lines = ["| task | measure | " + " | ".join(methods) + " |", "|" + " --- |" * (len(methods) + 2)]

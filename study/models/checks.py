@@ -2,9 +2,10 @@
 
 Per model, on the held-out episodes of its checkpoint:
 
-- **codebook purity** (LEAPT only): q(h | y) on every held-out frame, the mode as the frame's
-  code; a class *owns* a code when it is that code's majority with purity >= 0.9 (SPEC §4). The
-  check fails when a class owns no code: its posterior cannot be represented by h.
+- **codebook purity** (methods whose registry entry has a codebook, `leapt.methods.Method`:
+  LEAPT's): q(h | y) on every held-out frame, the mode as the frame's code; a class *owns* a
+  code when it is that code's majority with purity >= 0.9 (SPEC §4). The check fails when a
+  class owns no code: its posterior cannot be represented by h.
 - **posterior reconstruction**: y decoded from the posterior latents (`posterior_world`), read
   by the task's world classifier; the share of frames whose label is right must be >= 0.9. For
   d_chi: the robot's view rendered from the true y at the robot's pose (what d_chi is trained
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 
 from leapt.data import to_batch
+from leapt.methods import method as method_entry
 
 PURITY = 0.9  #: a code belongs to a class when this share of its frames are of that class
 RECON_ACCURACY = 0.9  #: posterior reconstructions that must be classified correctly
@@ -85,7 +87,7 @@ def check_world_model(method: str, model, ds, episodes: np.ndarray, clf, held_ou
         pred = clf.predict(np.asarray(ys["world_image"]))
         right += int((pred == lab).sum())
         total += len(lab)
-        if hasattr(model, "post_h"):
+        if method_entry(method).codebook:
             q = model._cat(model.post_h(model.y_encoder(b)))
             codes.append(q.probs.flatten(0, 1).reshape(len(lab), -1).argmax(-1).numpy())
             labels.append(lab)

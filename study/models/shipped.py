@@ -10,8 +10,9 @@ Layout, per task::
     models/pilot/<task>/heldout/             a few held-out episodes of the training dataset
                                              (`leapt.dataset_io` format) to re-check the figures
 
-Names: the four methods (``leapt_transformer``, ``leapt_gru``, ``baseline_s``, ``baseline_d``),
-``perspective`` (d_chi) and the evaluation classifiers ``classifier_world``, ``classifier_ego``.
+Names: the methods of the method registry (`leapt.methods.REGISTRY`: ``leapt_transformer``,
+``leapt_gru``, ``baseline_s``, ``baseline_d``), ``perspective`` (d_chi) and the evaluation
+classifiers ``classifier_world``, ``classifier_ego``.
 
 Trust: the sidecar records the sha256 of the weights file; the weights file's safetensors header
 records the sha256 of the sidecar (without its ``weights`` block). Editing either file is refused.
@@ -35,9 +36,10 @@ import torch
 from torch import nn
 
 import leapt
-from leapt.config import METHODS, PERSPECTIVE, config_diff
+from leapt.config import config_diff
 from leapt.data import roles_read
 from leapt.dataset_io import DatasetError, load_dataset
+from leapt.methods import TRAINABLE
 from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
 from leapt.train import build_module, content_checksum, evaluate
@@ -47,8 +49,8 @@ from study.tasks import model_config, task_class
 
 FORMAT = "leapt-shipped/1"
 DEFAULT_FOLDER = Path("models/pilot")
-SIZE_LIMIT_BYTES = 40 * 1024 * 1024  #: the whole shipped folder (issue 11)
-WORLD_NAMES: tuple[str, ...] = (*METHODS, PERSPECTIVE)
+SIZE_LIMIT_BYTES = 40 * 1024 * 1024  #: the whole shipped folder (README, "Trained models": under 40 MB)
+WORLD_NAMES = TRAINABLE  #: the registry's methods and d_chi (a live view: a method registered later is in it)
 CLASSIFIER_VIEWS: tuple[str, ...] = ("world", "ego")
 HELDOUT_DIR = "heldout"
 SAMPLE_EPISODES = 4  #: held-out episodes shipped per task to re-check the figures
@@ -74,7 +76,7 @@ def classifier_name(view: str) -> str:
 
 
 def all_names() -> tuple[str, ...]:
-    """Every model a task ships: the four methods, d_chi and the two classifiers."""
+    """Every model a task ships: the registry's methods, d_chi and the two classifiers."""
     return (*WORLD_NAMES, *(classifier_name(v) for v in CLASSIFIER_VIEWS))
 
 

@@ -8,10 +8,12 @@ from pathlib import Path
 
 from leapt.data import split_episodes
 from leapt.dataset_io import DatasetError, load_dataset
+from leapt.methods import PERSPECTIVE, method
 from leapt.train import CheckpointError, load_checkpoint, train
 from study.collect import collect_dataset
 from study.errors import UserError
 from study.evaluation.classifiers import Classifier, checkpoint_path
+from study.models import shipped
 from study.models.checks import check_perspective, check_world_model, format_table, write_checks
 from study.tasks import model_config, train_preset, train_seed
 
@@ -47,13 +49,13 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
         raise UserError(f"{data}: dataset is for task {ds.manifest.get('task')!r}, not {task!r}; pass --data for the right one")
     tr, va = split_episodes(ds.episodes, preset.val_fraction, 0 if seed is None else seed)
     clf_root = classifier_root(out, classifiers)
-    world_clf = _world_classifier(task, clf_root) if any(m.startswith("leapt") for m in methods) else None
+    world_clf = _world_classifier(task, clf_root) if any(map(has_codebook, methods)) else None
     cfg = model_config(task)
     print(f"{task}: {len(tr)} training / {len(va)} held-out episodes of T={ds.T}, preset {preset_name}")
     for m in methods:
-        n_epochs = epochs if epochs is not None else (preset.pt_epochs if m == "perspective" else preset.epochs)
+        n_epochs = epochs if epochs is not None else (preset.pt_epochs if m == PERSPECTIVE else preset.epochs)
         init = train_seed(task, m) if seed is None else seed
-        for attempt in range(1 + (MAX_RESEEDS if m.startswith("leapt") else 0)):
+        for attempt in range(1 + (MAX_RESEEDS if has_codebook(m) else 0)):
             t0 = time.perf_counter()
             try:
                 res = train(m, ds, tr, va, cfg, preset, out / f"{m}.pt", seed=init, resume=resume and attempt == 0,
@@ -64,19 +66,25 @@ def train_task_models(task: str, methods: list[str], preset_name: str, data: Pat
             shown = ", ".join(f"{k} {v:.3g}" for k, v in val.items())
             done = "already trained" if res.get("skipped") else f"trained in {time.perf_counter() - t0:.0f} s"
             print(f"{m}: {res['step']} steps, {done} -> {out / (m + '.pt')} (held-out: {shown})")
-            lost = _classes_without_code(task, m, ds, out, world_clf) if m.startswith("leapt") else []
+            lost = _classes_without_code(task, m, ds, out, world_clf) if has_codebook(m) else []
             _record_attempt(out, m, init, lost)
             if not lost or attempt == MAX_RESEEDS:
                 break
-            # The rule, fixed before any result: a LEAPT codebook that leaves a class without a code
+            # The rule, fixed before any result: a codebook (LEAPT's) that leaves a class without a code
             # of its own (q(h | y) collapsed) is retrained from the next seed, at most MAX_RESEEDS times.
             init += RESEED_STEP
             print(f"{m}: classes without a code ({', '.join(lost)}): retraining from seed {init} (re-seed rule)")
     return ds
 
 
-MAX_RESEEDS = 2  #: retrains of a LEAPT model whose codebook leaves a class without a code
+MAX_RESEEDS = 2  #: retrains of a model whose codebook leaves a class without a code
 RESEED_STEP = 1000  #: the next initialisation seed is seed + RESEED_STEP (the split stays)
+
+
+def has_codebook(name: str) -> bool:
+    """Whether model `name` (a method or d_chi) has a codebook q(h | y) (its registry entry says:
+    `leapt.methods.Method.codebook`): the re-seed rule and the world classifier apply to it."""
+    return name != PERSPECTIVE and method(name).codebook
 
 
 def classifier_root(out: Path, classifiers: Path | None = None) -> Path:
@@ -85,13 +93,21 @@ def classifier_root(out: Path, classifiers: Path | None = None) -> Path:
     return Path(classifiers) if classifiers is not None else Path(out).parent / "classifiers"
 
 
+def _load_classifier(task: str, view: str, root: Path) -> Classifier:
+    """The task's `view` classifier from `root`: a classifiers checkpoint folder, or a shipped
+    models folder (e.g. models/pilot, whose classifiers are the evaluation's instrument)."""
+    if shipped.is_shipped(root):
+        return shipped.load_classifier(root, task, view)
+    return Classifier.load(checkpoint_path(task, view, root))
+
+
 def _world_classifier(task: str, root: Path):
     """The world classifier the re-seed rule reads, or None with a warning up front: without it a
     collapsed LEAPT codebook would go unnoticed until the check table (and is not re-seeded)."""
     import sys
 
     try:
-        return Classifier.load(checkpoint_path(task, "world", root))
+        return _load_classifier(task, "world", root)
     except Exception as err:  # noqa: BLE001 - any unreadable classifier: no rule, said before training
         print(f"WARNING: the re-seed rule is off for {task}'s LEAPT models: no usable world classifier in {root} "
               f"({err}); pass --classifiers DIR (e.g. checkpoints/classifiers) or train them with "
@@ -131,7 +147,7 @@ def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers
 
     root = classifier_root(out, classifiers)
     try:
-        clf = {v: Classifier.load(checkpoint_path(task, v, root)) for v in ("world", "ego")}
+        clf = {v: _load_classifier(task, v, root) for v in ("world", "ego")}
     except Exception as err:  # noqa: BLE001 - any unreadable classifier means: no checks, said plainly
         print(f"WARNING: no check table for {task}: the evaluation classifiers in {root} are unusable ({err}); "
               f"train them with `leapt-study classifiers train --task {task}`", file=sys.stderr)
@@ -146,7 +162,7 @@ def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers
             continue
         val = ck["history"][-1]["val"] if ck.get("history") else {}
         episodes = ck["val_episodes"]
-        if m == "perspective":
+        if m == PERSPECTIVE:
             checks.append(check_perspective(module, ds, episodes, clf["ego"], val))
         else:
             checks.append(check_world_model(m, module, ds, episodes, clf["world"], val))

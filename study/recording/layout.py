@@ -5,14 +5,15 @@ the tasks have different worlds and belief classes and a participant does severa
 recording:
 
     /<task>/world/geoms/<geom>            Boxes3D / Capsules3D / Cylinders3D / Ellipsoids3D + Transform3D
-    /<task>/world/cameras/<cam>           Transform3D + Pinhole; the frame beneath as  .../image
-    /<task>/cameras/<cam>                 Image (robot, human, world)
-    /<task>/dialog                        TextLog: query, answer, response time
-    /<task>/truth/classes                 TextDocument (static): the belief classes, bar index -> name
+    /<task>/world/cameras/<cam>           Transform3D + Pinhole (the frustum in the 3D view)
+    /<task>/cameras/<cam>                 EncodedImage PNG (robot, human, world): each frame once
+    /<task>/dialog                        TextDocument (markdown): the episode's questions -> answers
+    /<task>/truth/classes                 TextDocument (static): the belief classes, bar number -> name
     /<task>/truth/<measure>               BarChart (measure: robot_belief, human_belief)
     /<task>/methods/<method>/<measure>    BarChart
-    /<task>/methods/<method>/human_view   Image: a mosaic of sampled human views
-    /<task>/metrics/kl/<measure>/<method> Scalars
+    /<task>/methods/<method>/human_view   EncodedImage JPEG: a mosaic of sampled human views
+    /<task>/metrics/kl/<measure>/<method> Scalars; a recursive Clear on /<task>/metrics/kl ends each episode's lines
+    /<task>/metrics/key                   Points2D (static): the KL plots' colour key, one labelled dot per method
     /<task>/robot/query_gain              BarChart: an information-gain robot's expected gain per candidate query
     /<task>/robot/queries                 TextDocument (static): bar index -> query
 

@@ -58,14 +58,25 @@ def repair_recording(path: str | Path) -> Path:
 
     The repaired file replaces `path` atomically only once it verifies; returns `path`.
     """
+    return _optimized(path, "repair")
+
+
+def compact_recording(path: str | Path) -> Path:
+    """Merge a finished recording's chunks (`rerun rrd optimize`): the writer flushes every
+    ~200 ms, so a live session leaves one row per chunk, and each chunk carries its own schema,
+    more bytes than most rows. The same rows; replaces `path` atomically once it verifies."""
+    return _optimized(path, "compact")
+
+
+def _optimized(path: str | Path, purpose: str) -> Path:
     path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: no such recording")
-    tmp = path.with_name(path.name + ".repair.rrd")
+    tmp = path.with_name(f"{path.name}.{purpose}.rrd")
     out = _run_cli("rrd", "optimize", str(path), "-o", str(tmp))
     if out.returncode != 0 or not tmp.exists():
         tmp.unlink(missing_ok=True)
-        raise RecordingError(f"{path}: rerun rrd optimize could not repair it: {_last_line(out.stderr + out.stdout)}")
+        raise RecordingError(f"{path}: rerun rrd optimize could not {purpose} it: {_last_line(out.stderr + out.stdout)}")
     try:
         verify_recording(tmp)
     except RecordingError:

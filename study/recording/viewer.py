@@ -6,14 +6,20 @@ Every viewer and server this project starts binds to the loopback interface only
 
 from __future__ import annotations
 
+import copy
 import os
+import re
 import signal
 import subprocess
+import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from study.recording.blueprint import _blueprint
-from study.recording.layout import APPLICATION_ID, TIMELINE_STEP
+import numpy as np
+
+from study.recording.layout import TIMELINE_STEP
 from study.recording.verify import (
     RecordingError,
     _last_line,
@@ -26,51 +32,159 @@ LOOPBACK = "127.0.0.1"  # every viewer and server this project starts binds here
 
 
 # ---- the real viewer, headless ------------------------------------------------------------------
-def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, port: int = 9877,
-                 settle_s: float = 3.0) -> dict[str, list[str]]:
-    """Open `path` in a headless native viewer and return, for every view of every task tab,
-    view name -> the warnings/errors it reported (an empty list: it drew without complaint).
+Blueprint = dict[str, dict]  # the viewer's blueprint JSON: entity path -> archetype -> fields
+# A view draws something when more of its pixels than this change with its contents (measured on
+# lavapipe: an empty view changes none, the sparsest one with data, a text view, 5 %).
+CHANGED_SHARE = 0.002
+CHANGED_LEVEL = 24  # a pixel has changed when a channel moved by more than this (of 255)
 
-    A viewer only evaluates the views it shows, so each task's tab is shown in turn (as a
-    blueprint file of that tab alone) at the task's last step. With `screenshot_dir`, saves
-    ``<task>.png`` of each. Needs a Vulkan adapter (Debian: `mesa-vulkan-drivers`); raises
-    RuntimeError when the viewer cannot start.
+
+def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, port: int | None = None,
+                 settle_s: float = 2.0) -> dict[str, list[str]]:
+    """Open `path` in a headless native viewer on 127.0.0.1 and return, for every view of every
+    task's tab, view name -> its problems (an empty list: displayed, drew something, no complaint).
+
+    A problem is a warning/error the view reported, ``not displayed`` (the viewer did not paint it
+    with its tab active) or ``empty`` (its pixels are those of the same view with its contents
+    query emptied). Each task's tab of the recording's own blueprint is made the active tab in
+    turn, at the task's last step. With `screenshot_dir`, saves ``<task>.png`` of each tab. Needs
+    a Vulkan adapter (Debian: `mesa-vulkan-drivers`); RecordingError when the viewer cannot start.
     """
-    import tempfile
-
     from rerun.experimental import ViewerClient  # experimental in 0.41
 
     os.environ.setdefault("WGPU_BACKEND", "vulkan")
     path = Path(path).resolve()
     entities = read_entities(path)
-    props = read_properties(path).get("session", {})
-    methods, tasks = list(props.get("methods", [])), list(props.get("tasks", []))
+    tasks = list(read_properties(path).get("session", {}).get("tasks", []))
+    # ViewerClient.spawn has no bind address (its viewer listens on 0.0.0.0): start our own.
+    url, proc = spawn_viewer(port, headless=True)
     reports: dict[str, list[str]] = {}
-    client = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True,
-                                executable_path=rerun_executable())
     try:
-        store = client.open(str(path)).store_ids[0]
-        location = next(r.location for r in client.get_state().recordings if r.store_id == store)
-        with tempfile.TemporaryDirectory() as tmp:
-            for task in tasks:
-                steps = set().union(*(s for e, s in entities.items() if e.startswith(f"/{task}/")))
-                if not steps:
-                    continue
-                rbl = Path(tmp) / f"{task}.rbl"
-                _blueprint(methods, [task]).save(APPLICATION_ID, rbl)
-                client.open(str(rbl), navigate=False)  # becomes the app's active blueprint
-                client.set_location(location)
-                client.set_time(TIMELINE_STEP, sequence=max(steps), play_state="paused", recording=store)
-                time.sleep(settle_s)  # let the viewer paint a few frames so views report
-                if screenshot_dir is not None:
-                    Path(screenshot_dir).mkdir(parents=True, exist_ok=True)
-                    (Path(screenshot_dir) / f"{task}.png").write_bytes(client.take_screenshot())
-                for view in client.get_state().views:
-                    if view.origin.startswith(f"/{task}/"):
-                        reports[f"{view.name} ({view.origin})"] = [str(r) for r in view.reports]
+        client = ViewerClient.connect(url)
+        store = _open_loaded(client, path)
+        blueprint = client.get_blueprint(store_id=store).blueprint
+        for task in tasks:
+            steps = set().union(*(s for e, s in entities.items() if e.startswith(f"/{task}/")))
+            if steps:
+                reports.update(_check_tab(client, store, blueprint, task, max(steps), screenshot_dir, settle_s))
     finally:
-        client.quit()
+        stop_viewer(proc)
     return reports
+
+
+def _open_loaded(client: Any, path: Path, wait_s: float = 60.0) -> str:
+    """Open `path` in the viewer, wait until it has finished loading, return its store id."""
+    store = client.open(str(path)).store_ids[0]
+    deadline = time.monotonic() + wait_s
+    while client.get_state().loading and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return store
+
+
+def _check_tab(client: Any, store: str, blueprint: Blueprint, task: str, step: int,
+               screenshot_dir: str | Path | None, settle_s: float) -> dict[str, list[str]]:
+    """Show `task`'s tab at `step`, first with every view's contents emptied (the reference: what
+    the view draws with nothing in it), then as recorded; view name -> its problems."""
+    tab = _tab_of(blueprint, task)
+    if tab is None:
+        return {f"{task} tab": [f"the recording's blueprint has no tab named {task!r}"]}
+    client.set_time(TIMELINE_STEP, sequence=step, play_state="paused", recording=store)
+    shown = _with_active_tab(blueprint, *tab)
+    ids = _views_under(blueprint, tab[1])
+    client.set_blueprint(_emptied(shown, ids), store_id=store)
+    time.sleep(settle_s)  # let the viewer paint a few frames
+    reference = _views_pixels(client, ids)
+    client.set_blueprint(shown, store_id=store)
+    time.sleep(settle_s)
+    if screenshot_dir is not None:  # before any view screenshot, which could raise a toast
+        Path(screenshot_dir).mkdir(parents=True, exist_ok=True)
+        (Path(screenshot_dir) / f"{task}.png").write_bytes(client.take_screenshot())
+    drawn = _views_pixels(client, ids)
+    if again := [v for v in ids if _unchanged(drawn[v], reference[v])]:
+        time.sleep(settle_s)  # one more look before calling a view empty: its data may still be uploading
+        drawn.update(_views_pixels(client, again))
+    state = {view.view_id: view for view in client.get_state().views}
+    reports = {}
+    for v in ids:
+        view = state[v]
+        problems = [f"{r.severity}: {r.summary}" for r in view.reports]
+        if drawn[v] is None or reference[v] is None:
+            problems.append(f"not displayed: the viewer did not paint it with the {task} tab active")
+        elif _unchanged(drawn[v], reference[v]):
+            problems.append(f"empty: it draws nothing at step {step} (the same pixels as with its contents emptied)")
+        reports[f"{view.name} ({view.origin})"] = problems
+    return reports
+
+
+def _tab_of(blueprint: Blueprint, task: str) -> tuple[str, str] | None:
+    """(the Tabs container, the tab named `task` in it), as blueprint contents ids."""
+    for key, entry in blueprint.items():
+        box = entry.get("ContainerBlueprint", {})
+        if box.get("container_kind") != "Tabs":
+            continue
+        for child in _contents(box):
+            if blueprint.get(f"/{child}", {}).get("ContainerBlueprint", {}).get("display_name") == task:
+                return key.removeprefix("/"), child
+    return None
+
+
+def _with_active_tab(blueprint: Blueprint, tabs: str, tab: str) -> Blueprint:
+    """A copy of `blueprint` whose `tabs` container shows `tab`."""
+    out = copy.deepcopy(blueprint)
+    out[f"/{tabs}"]["ContainerBlueprint"]["active_tab"] = tab
+    return out
+
+
+def _views_under(blueprint: Blueprint, item: str) -> list[str]:
+    """The view ids under the container `item` (``container/<id>``), in layout order."""
+    if item.startswith("view/"):
+        return [item.removeprefix("view/")]
+    box = blueprint.get(f"/{item}", {}).get("ContainerBlueprint", {})
+    return [v for child in _contents(box) for v in _views_under(blueprint, child)]
+
+
+def _contents(box: dict) -> list[str]:
+    """A container's children: the blueprint JSON gives a one-child container's as a bare string."""
+    contents = box.get("contents", [])
+    return [contents] if isinstance(contents, str) else list(contents)
+
+
+def _emptied(blueprint: Blueprint, views: list[str]) -> Blueprint:
+    """A copy of `blueprint` in which `views` show nothing (an empty contents query)."""
+    out = copy.deepcopy(blueprint)
+    for v in views:
+        out[f"/view/{v}/ViewContents"] = {"ViewContents": {"query": ""}}
+    return out
+
+
+def _views_pixels(client: Any, view_ids: list[str]) -> dict[str, np.ndarray | None]:
+    """Each view's pixels (see `_view_pixels`), asked for all at once: the viewer answers every
+    pending screenshot from the next frame it paints (a frame is ~1 s on lavapipe)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max(1, len(view_ids))) as pool:
+        return dict(zip(view_ids, pool.map(lambda v: _view_pixels(client, v), view_ids), strict=True))
+
+
+def _view_pixels(client: Any, view_id: str) -> np.ndarray | None:
+    """The view's rectangle as the viewer painted it (BGR), None when it is not on screen."""
+    import cv2
+
+    try:
+        png = client.take_screenshot(view_id)
+    except ConnectionError as err:  # the bindings raise every gRPC status as ConnectionError
+        if "(NotFound)" in str(err):  # the viewer paints, and finds, only the views on screen
+            return None
+        raise
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+
+
+def _unchanged(drawn: np.ndarray | None, reference: np.ndarray | None) -> bool:
+    """Whether `drawn` shows no more than `reference`, the same view with nothing in it."""
+    if drawn is None or reference is None or drawn.shape != reference.shape:
+        return False
+    changed = np.abs(drawn.astype(np.int16) - reference.astype(np.int16)).max(axis=-1) > CHANGED_LEVEL
+    return float(changed.mean()) <= CHANGED_SHARE
 
 
 # ---- live viewing ---------------------------------------------------------------------------------
@@ -127,27 +241,83 @@ def viewer_command(port: int, *, headless: bool = False, save: str | Path | None
     return [*cmd, "--headless"] if headless else cmd
 
 
+def has_display() -> bool:
+    """Whether a native viewer can open a window here: always on macOS and Windows, elsewhere
+    when DISPLAY (X11) or WAYLAND_DISPLAY is set (without, the native viewer panics in winit)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def web_viewer_command(grpc_port: int, web_port: int, files: Sequence[str | Path] = ()) -> list[str]:
+    """`rerun --serve-web`: Rerun's web viewer over HTTP on 127.0.0.1:`web_port` and a gRPC server
+    on 127.0.0.1:`grpc_port` that holds `files` (recordings, blueprints) and takes live streams."""
+    return [rerun_executable(), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
+            "--web-viewer-port", str(web_port), *map(str, files)]
+
+
+def web_viewer_url(grpc_port: int, web_port: int) -> str:
+    """The address to open in a browser: the web viewer, told where its gRPC server is."""
+    from urllib.parse import quote
+
+    return f"http://{LOOPBACK}:{web_port}/?url={quote(f'rerun+http://{LOOPBACK}:{grpc_port}/proxy', safe='')}"
+
+
+def serve_web_viewer(files: Sequence[str | Path] = (), *, grpc_port: int | None = None, web_port: int | None = None,
+                     wait_s: float = 30.0) -> tuple[str, str, subprocess.Popen]:
+    """Serve Rerun's web viewer with `files` on 127.0.0.1 (its own process group) and wait until
+    both its ports accept connections; returns (the browser URL, the gRPC URL, the process)."""
+    grpc_port, web_port = grpc_port or free_port(), web_port or free_port()
+    grpc = f"rerun+http://{LOOPBACK}:{grpc_port}/proxy"
+    proc = _start(web_viewer_command(grpc_port, web_port, files), [grpc, f"http://{LOOPBACK}:{web_port}/"], wait_s)
+    return web_viewer_url(grpc_port, web_port), grpc, proc
+
+
 def spawn_viewer(port: int | None = None, *, headless: bool = False, save: str | Path | None = None,
                  wait_s: float = 30.0) -> tuple[str, subprocess.Popen]:
     """Start a Rerun viewer on 127.0.0.1 (its own process group, outliving this one) and wait
-    until it accepts connections; returns (its gRPC URL, the process)."""
+    until it accepts connections; returns (its gRPC URL, the process).
+
+    Without a display (see :func:`has_display`) a windowed viewer cannot open: Rerun's web viewer
+    is served instead (:func:`serve_web_viewer`), and the address to open in a browser printed."""
+    if not headless and save is None and not has_display():
+        url, grpc, proc = serve_web_viewer(grpc_port=port, wait_s=wait_s)
+        print(f"no display here (DISPLAY and WAYLAND_DISPLAY are unset): open Rerun's web viewer at {url}", flush=True)
+        return grpc, proc
     port = port or free_port()
     url = f"rerun+http://{LOOPBACK}:{port}/proxy"
+    return url, _start(viewer_command(port, headless=headless, save=save), [url], wait_s)
+
+
+def _start(cmd: list[str], urls: list[str], wait_s: float) -> subprocess.Popen:
+    """Run a rerun command in its own process group until something listens at every one of `urls`."""
+    import tempfile
+
     env = {**os.environ, "RERUN_ANALYTICS": "0"}
-    proc = subprocess.Popen(viewer_command(port, headless=headless, save=save), env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            err = _last_line(proc.stderr.read().decode(errors="replace")) if proc.stderr else ""
-            raise RecordingError(f"the Rerun viewer did not start (exit code {proc.returncode}: {err}); without a display "
-                                 "run without --viewer and open the recordings later with `leapt-study view DIR`")
-        if viewer_listening(url, 0.2):
-            return url, proc
-        time.sleep(0.1)
+    # its log goes to a file, not a pipe: a long-lived server would block once a pipe nobody reads is full
+    with tempfile.TemporaryFile() as log:
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
+                                start_new_session=True)
+        if _listens(proc, urls, wait_s):
+            return proc
+        log.seek(0)
+        err = _last_line(re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode(errors="replace")))
+    if proc.poll() is not None:
+        raise RecordingError(f"the Rerun viewer did not start (exit code {proc.returncode}: {err}); without a display "
+                             "run without --viewer and open the recordings later with `leapt-study view DIR`")
     stop_viewer(proc, grace_s=0.0)
-    raise RecordingError(f"the Rerun viewer did not listen on {LOOPBACK}:{port} within {wait_s:.0f} s; "
+    raise RecordingError(f"the Rerun viewer did not listen at {', '.join(urls)} within {wait_s:.0f} s ({err}); "
                          "open the recordings later with `leapt-study view DIR`")
+
+
+def _listens(proc: subprocess.Popen, urls: list[str], wait_s: float) -> bool:
+    """Whether something listens at every one of `urls` within `wait_s`, while `proc` runs."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        if all(viewer_listening(u, 0.2) for u in urls):
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def _group_gone(proc: subprocess.Popen, wait_s: float) -> bool:

@@ -24,6 +24,7 @@ import rerun as rr
 from study import names
 from study.errors import UserError
 from study.recording.blueprint import _blueprint
+from study.recording.content import MAX_VIEWS, DialogueDocument, classes_markdown, jpeg, mosaic, png
 from study.recording.layout import (
     APPLICATION_ID,
     BELIEFS,
@@ -31,10 +32,11 @@ from study.recording.layout import (
     TIMELINE_STEP,
     TIMELINE_TIME,
 )
-from study.recording.verify import RecordingError
+from study.recording.verify import RecordingError, compact_recording
 
-MAX_VIEWS = 8  # views per mosaic: 8 x 64x64x3 per method and step keeps files small
-TRUTH_COLOUR = (150, 150, 150)
+__all__ = ["MAX_VIEWS", "SessionRecording", "dialog_entry", "method_colour", "mosaic", "recording_id"]
+
+TRUTH_COLOUR = names.TRUTH_RGB
 _POSE_DECIMALS = 6  # poses equal to 1 um / 1e-6 count as unchanged (no new transform logged)
 STREAM_FLUSH_S = 30.0  # how long closing a streamed recording waits for the viewer
 
@@ -52,22 +54,6 @@ def recording_id(study: str, participant: str) -> str:
 def dialog_entry(query_text: str, answer_label: str, response_time_s: float | None) -> dict:
     """The `dialog` argument of :meth:`SessionRecording.log_step` (texts as the person saw them)."""
     return {"query": query_text, "answer": answer_label, "response_time_s": response_time_s}
-
-
-def mosaic(views: np.ndarray, max_views: int = MAX_VIEWS) -> np.ndarray:
-    """Tile up to `max_views` images [N,H,W,3] into one grid image (rows of up to 4)."""
-    views = np.asarray(views)
-    if views.ndim != 4 or views.shape[-1] != 3 or len(views) == 0:
-        raise ValueError(f"human views must be an array [N,H,W,3] with N >= 1, got shape {views.shape}")
-    views = views[:max_views]
-    n, h, w, _ = views.shape
-    cols = min(4, n)
-    rows = math.ceil(n / cols)
-    out = np.zeros((rows * h, cols * w, 3), dtype=np.uint8)
-    for i, v in enumerate(views):
-        r, c = divmod(i, cols)
-        out[r * h:(r + 1) * h, c * w:(c + 1) * w] = v
-    return out
 
 
 def _shape(geom: Mapping[str, Any]) -> Any:
@@ -115,16 +101,17 @@ class SessionRecording:
     def __init__(self, path: str | Path, properties: Mapping[str, Any], methods: Sequence[str],
                  tasks: Sequence[str], *, max_views: int = MAX_VIEWS,
                  clock: Callable[[], float] = time.monotonic, stream: str | None = None,
-                 query_gains: bool = False, images: bool = True) -> None:
+                 query_gains: bool = False, images: bool = True, compact: bool = True) -> None:
         """``images=False`` (protocol ``record = "beliefs"``) leaves out the camera images and the
-        sampled human views: the dialogue, the 3D scene, the beliefs and the KL stay."""
+        sampled human views: the dialogue, the 3D scene, the beliefs and the KL stay. `compact`:
+        :meth:`close` merges the file's chunks (:func:`study.recording.verify.compact_recording`)."""
         missing = [k for k in ("study", "participant") if k not in properties]
         if missing:
             raise UserError(f"recording properties lack {missing}; pass study and participant")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.methods, self.tasks = list(methods), list(tasks)
-        self.max_views, self.images = max_views, images
+        self.max_views, self.images, self.compact = max_views, images, compact
         self._clock, self._t0 = clock, clock()
         study, participant = str(properties["study"]), str(properties["participant"])
         # A dedicated stream (not the global one) so several recordings can live in one process.
@@ -153,6 +140,8 @@ class SessionRecording:
                 self.rec.send_property(key, rr.AnyValues(**fields))
         self.global_step = 0
         self._task_static: set[str] = set()
+        self._last_step: dict[str, tuple[int, float]] = {}  # task -> (global step, session time) last logged
+        self._dialogue: dict[str, DialogueDocument] = {}  # task -> the current episode's transcript
         self._shape_keys: dict[str, tuple] = {}  # entity -> shape last logged (dynamic geoms)
         self._pose_keys: dict[str, tuple] = {}  # entity -> pose last logged
         self._closed = False
@@ -161,13 +150,17 @@ class SessionRecording:
     def _log_task_static(self, task: str, classes: Sequence[str], snapshot: Mapping[str, Any]) -> None:
         p, rec = f"/{task}", self.rec
         rec.log(f"{p}/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rows = "\n".join(f"| {i} | {c} |" for i, c in enumerate(classes))
-        rec.log(f"{p}/truth/classes", rr.TextDocument(f"| bar | class |\n| --- | --- |\n{rows}",
-                                                      media_type="text/markdown"), static=True)
-        for i, m in enumerate(self.methods):
-            colour = method_colour(m, i)
+        rec.log(f"{p}/truth/classes", rr.TextDocument(classes_markdown(classes), media_type="text/markdown"),
+                static=True)
+        colours = [method_colour(m, i) for i, m in enumerate(self.methods)]
+        for m, colour in zip(self.methods, colours, strict=True):
             for measure in BELIEFS:
-                rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.SeriesLines(names=[m], colors=[colour]), static=True)
+                rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.SeriesLines(names=[names.display(m)], colors=[colour]),
+                        static=True)
+        # The KL plots' key (their own legends would cover the lines): one labelled dot per method.
+        rec.log(f"{p}/metrics/key", rr.Points2D([[0.0, float(i)] for i in range(len(self.methods))],
+                                                colors=colours, radii=0.12, show_labels=True,
+                                                labels=[names.display(m) for m in self.methods]), static=True)
         for cam, c in snapshot["cameras"].items():
             w, h = c["resolution"]
             # A pinhole cannot be orthographic; such a camera (table_assembly's world view) gets a
@@ -215,77 +208,104 @@ class SessionRecording:
         """Log one task step at the next global `step`; returns that step number.
 
         `step` is a `study.tasks.Step`, `snapshot` its :func:`study.tasks.snapshot.scene_snapshot`.
+        `episode` is the 0-based episode index of the results (shown from 1).
         ``methods[m]`` holds ``robot_belief``, ``human_belief`` (arrays over the task's classes)
         and ``human_views`` ([N,64,64,3] or None). ``kl[measure][m]`` is the method's KL at this
-        step (missing entries are not logged). `dialog` (see :func:`dialog_entry`) is logged to
-        ``/<task>/dialog`` when given. `session_time` (s) defaults to the recording's clock.
-        `decision` (a :class:`study.session.query_policy.Decision`, the choice that led to this step) logs
-        each candidate query's gain to ``/<task>/robot/query_gain`` and the choice to the dialogue.
+        step (missing entries are not logged). `dialog` (see :func:`dialog_entry`) is added to
+        the episode's transcript at ``/<task>/dialog`` when given. `session_time` (s) defaults to
+        the recording's clock. `decision` (a :class:`study.session.query_policy.Decision`, the
+        choice that led to this step) logs each candidate query's gain to ``/<task>/robot/query_gain``
+        and the choice to the transcript.
         """
         if self._closed:
             raise RecordingError(f"{self.path}: recording is closed; open a new SessionRecording")
-        rec, p, n = self.rec, f"/{task_name}", self.global_step
+        p, n = f"/{task_name}", self.global_step
         t = self._clock() - self._t0 if session_time is None else float(session_time)
-        rec.set_time(TIMELINE_STEP, sequence=n)
-        rec.set_time(TIMELINE_TIME, duration=t)
         truth = step.truth
         if task_name not in self._task_static:
             self._log_task_static(task_name, truth.classes, snapshot)
+        if step.t == 0 and task_name in self._last_step:
+            self._break_lines(task_name)  # a new episode: its KL lines do not join the last one's
+        self._set_time(n, t)
         self._log_world(task_name, snapshot)
-        for cam in CAMERA_NAMES if self.images else ():
-            image = rr.Image(step.images[cam])
-            rec.log(f"{p}/cameras/{cam}", image)
-            rec.log(f"{p}/world/cameras/{cam}/image", image)
-        if step.t == 0:
-            rec.log(f"{p}/dialog", rr.TextLog(f"episode {episode} begins", level="DEBUG"))
-        if decision is not None:
-            self._log_decision(task_name, episode, step.t, decision)
-        if dialog is not None:
-            rt = dialog.get("response_time_s")
-            rt_text = "" if rt is None else f" ({float(rt):.2f} s)"
-            text = (f"ep {episode} t {step.t}: robot asks {dialog.get('query', step.query)!r}; "
-                    f"human answers {dialog.get('answer', step.message)!r}{rt_text}")
-            rec.log(f"{p}/dialog", rr.TextLog(text, level="INFO"))
+        if self.images:
+            self._log_images(task_name, step, methods)
+        self._log_dialogue(task_name, episode, step.t, dialog, decision)
         # The colour goes with every chart: BarChart.from_fields(color=...) alone fails in 0.41.
         for measure in BELIEFS:
-            values = np.asarray(getattr(truth, measure), np.float64)
-            rec.log(f"{p}/truth/{measure}", rr.BarChart(values, color=TRUTH_COLOUR))
+            self.rec.log(f"{p}/truth/{measure}", rr.BarChart(np.asarray(getattr(truth, measure), np.float64),
+                                                             color=TRUTH_COLOUR))
         for m, out in methods.items():
             colour = method_colour(m, self.methods.index(m) if m in self.methods else 0)
             for measure in BELIEFS:
-                rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64), color=colour))
-            views = out.get("human_views") if self.images else None
-            if views is not None:
-                rec.log(f"{p}/methods/{m}/human_view", rr.Image(mosaic(views, self.max_views)))
+                self.rec.log(f"{p}/methods/{m}/{measure}", rr.BarChart(np.asarray(out[measure], np.float64),
+                                                                      color=colour))
         for measure, per_method in kl.items():
             for m, value in per_method.items():
-                rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.Scalars(float(value)))
+                self.rec.log(f"{p}/metrics/kl/{measure}/{m}", rr.Scalars(float(value)))
+        self._last_step[task_name] = (n, t)
         self.global_step += 1
         return n
 
-    def _log_decision(self, task_name: str, episode: int, t: int, decision: Any) -> None:
-        """The gain of every candidate query as a bar chart, and the choice as a dialogue line."""
+    def _set_time(self, step: int, session_time: float) -> None:
+        self.rec.set_time(TIMELINE_STEP, sequence=step)
+        self.rec.set_time(TIMELINE_TIME, duration=session_time)
+
+    def _break_lines(self, task: str) -> None:
+        """End the KL lines of `task`'s last episode: a Clear at its last step (a Clear at the new
+        episode's first step would sort after that step's point and cut the line after it)."""
+        self._set_time(*self._last_step[task])
+        self.rec.log(f"/{task}/metrics/kl", rr.Clear(recursive=True))
+
+    def _log_images(self, task: str, step: Any, methods: Mapping[str, Mapping[str, Any]]) -> None:
+        """The task cameras (PNG, once each: the 3D view shows the same entity in its frustum) and
+        each method's mosaic of sampled human views (JPEG)."""
+        p = f"/{task}"
+        for cam in CAMERA_NAMES:
+            self.rec.log(f"{p}/cameras/{cam}", rr.EncodedImage(contents=png(step.images[cam]), media_type="image/png"))
+        for m, out in methods.items():
+            views = out.get("human_views")
+            if views is not None:
+                self.rec.log(f"{p}/methods/{m}/human_view",
+                             rr.EncodedImage(contents=jpeg(mosaic(views, self.max_views)), media_type="image/jpeg"))
+
+    def _log_dialogue(self, task: str, episode: int, t: int, dialog: Mapping[str, Any] | None,
+                      decision: Any) -> None:
+        """The episode's transcript so far, whenever it changes (at the episode's start and at every
+        exchange): question first, then the answer, never cut off (a text document wraps)."""
+        doc = self._dialogue.setdefault(task, DialogueDocument())
+        changed = t == 0
+        if changed:
+            doc.begin(episode)
+        if decision is not None:
+            self._log_gains(task, decision)
+            doc.decision(t, decision)
+            changed = True
+        if dialog is not None:
+            doc.exchange(t, dialog)
+            changed = True
+        if changed:
+            self.rec.log(f"/{task}/dialog", rr.TextDocument(doc.markdown(), media_type="text/markdown"))
+
+    def _log_gains(self, task_name: str, decision: Any) -> None:
+        """The gain of every candidate query as a bar chart (the queries' names beside it, once)."""
         p, rec = f"/{task_name}", self.rec
         queries = list(decision.gains)
         if task_name not in self._query_docs:
             rows = "\n".join(f"| {i} | {q} |" for i, q in enumerate(queries))
-            rec.log(f"{p}/robot/queries", rr.TextDocument(f"| bar | query |\n| --- | --- |\n{rows}",
+            rec.log(f"{p}/robot/queries", rr.TextDocument(f"| bar | query |\n| ---: | --- |\n{rows}",
                                                           media_type="text/markdown"), static=True)
             self._query_docs.add(task_name)
         rec.log(f"{p}/robot/query_gain", rr.BarChart(np.asarray([decision.gains[q] for q in queries], np.float64),
                                                      color=names.rgb(names.ROBOT_ROWS)))
-        weighed = ", ".join(f"{q} {decision.gains[q]:.2f}" for q in queries)
-        choice = f"asks {decision.query!r}" if decision.query != "none" else "asks nothing"
-        rec.log(f"{p}/dialog", rr.TextLog(
-            f"ep {episode} t {t}: robot's expected gains (nats) {weighed}; cost {decision.cost:.2f}, "
-            f"P(human sees) {decision.visibility:.2f} -> {choice}, action {decision.action}", level="DEBUG"))
 
     def flush(self) -> None:
         """Push everything logged so far into the file (it also flushes by itself every ~200 ms)."""
         self.rec.flush()
 
     def close(self) -> None:
-        """Flush, write the footer and close the file; safe to call twice."""
+        """Flush, write the footer, close the file and (with `compact`) merge its chunks; safe to
+        call twice."""
         if not self._closed:
             try:
                 # A viewer that went away must not hang the session: the file sink has the data.
@@ -295,9 +315,13 @@ class SessionRecording:
                       file=sys.stderr)
             self.rec.disconnect()
             self._closed = True
+            if self.compact:
+                compact_recording(self.path)
 
     def __enter__(self) -> SessionRecording:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is not None:
+            self.compact = False  # an error on the way out: close the file as it is, raise the error
         self.close()

@@ -67,6 +67,15 @@ def exchange_columns(d: DialogueStep, fmt: Callable[[float], str] = repr) -> dic
             "response_time": "" if d.response_time is None else fmt(d.response_time)}
 
 
+def trial_columns(d: DialogueStep, fmt: Callable[[float], str] = repr) -> dict[str, str] | None:
+    """The exchange's own columns of `study.results.TRIAL_FIELDS` (step, query, answer, honest
+    answer, whether they agree, response time); None where the robot asked nothing."""
+    if d.query in (None, "none"):
+        return None
+    talk = exchange_columns(d, fmt)
+    return {"step": str(d.step.t), **talk, "agree": str(talk["answer"] == talk["honest_answer"])}
+
+
 def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
                          seed: int) -> list[dict]:
     """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`study.results.DIALOGUE_LOG_FIELDS`.

@@ -37,8 +37,8 @@ from typing import Any
 
 from study import outputs
 from study.errors import UserError
-from study.models import shipped
 from study.session import participant
+from study.session.models import model_paths
 from study.session.protocol import Protocol
 
 EXECUTORS = ("local", "ray")
@@ -86,16 +86,10 @@ def is_loopback(address: str | None) -> bool:
 # ---- what the workers need ---------------------------------------------------------------------
 def model_files(checkpoints: Path, protocol: Protocol) -> dict[str, bytes]:
     """The bytes of every model file the protocol's participants load from `checkpoints`, keyed
-    by path relative to it (shipped layout or a raw training folder, as study.models.store reads)."""
+    by path relative to it (study.session.models.model_paths)."""
 
     root = Path(checkpoints)
-    names = [*protocol.methods, "perspective"]
-    if shipped.is_shipped(root):
-        rels = [f"{t}/{n}{ext}" for t in protocol.tasks for n in [*names, shipped.classifier_name("world")]
-                for ext in (".json", ".safetensors")]
-    else:
-        rels = [*(f"{t}/{n}.pt" for t in protocol.tasks for n in names),
-                *(f"classifiers/{t}_world.pt" for t in protocol.tasks)]
+    rels = model_paths(protocol, root)
     files = {}
     for rel in rels:
         try:
@@ -125,6 +119,7 @@ class RayJob:
     keylogs: dict[str, bytes]  # task -> key-log bytes (keylog participants)
     stored_part: bytes | None  # rows an interrupted earlier run wrote (parts/<id>.csv), to reproduce
     bf16: bool | None = None  # bf16 autocast in the live beliefs, as the driver decided (session.json)
+    stored_trials: bytes | None = None  # its exchanges so far (parts/<id>.trials.csv), kept with the rows
 
 
 # ---- the worker side ---------------------------------------------------------------------------
@@ -195,11 +190,14 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
         (out / "parts").mkdir(parents=True)
         if job.stored_part is not None:
             (out / "parts" / f"{spec.id}.csv").write_bytes(job.stored_part)
+        if job.stored_trials is not None:
+            (out / "parts" / f"{spec.id}.trials.csv").write_bytes(job.stored_trials)
         summary = participant.run_guarded(participant.Job(str(protocol.path), str(out), job.index, str(models),
                                                    job.seed, job.stream, job.bf16), protocol=protocol)
         rrd = out / f"{spec.id}.rrd"
         recording = rrd.read_bytes() if protocol.record != "none" else None
         return {"summary": summary, "part": (out / "parts" / f"{spec.id}.csv").read_bytes(),
+                "trials": (out / "parts" / f"{spec.id}.trials.csv").read_bytes(),
                 "done": (out / "parts" / f"{spec.id}.done").read_bytes(), "recording": recording,
                 "recording_sha256": None if recording is None else hashlib.sha256(recording).hexdigest()}
 
@@ -282,7 +280,8 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
     """Write what a worker returned with the session's atomic writes: the recording, the rows,
     then the `.done` marker (a kill in between leaves the participant unfinished, to be rerun)."""
     rrd, part, done = out / f"{participant}.rrd", out / "parts" / f"{participant}.csv", out / "parts" / f"{participant}.done"
-    if not all(outputs.is_within(p, out) for p in (rrd, part, done)):
+    trials = out / "parts" / f"{participant}.trials.csv"
+    if not all(outputs.is_within(p, out) for p in (rrd, part, trials, done)):
         raise UserError(f"participant id {participant!r} would write outside {out}; fix the id")
     recording = result["recording"]  # None: the protocol records nothing (record = "none")
     if recording is not None and hashlib.sha256(recording).hexdigest() != result["recording_sha256"]:
@@ -292,6 +291,7 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
     if recording is not None:
         outputs.atomic_write(rrd, recording)
     outputs.atomic_write(part, result["part"])
+    outputs.atomic_write(trials, result["trials"])
     outputs.atomic_write(done, result["done"])
 
 
@@ -311,9 +311,10 @@ def run_on_ray(protocol: Protocol, out: Path, jobs: int, todo: list[Any], checkp
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(ray_participant)
         for job in todo:
             spec = protocol.participants[job.index]
-            part = out / "parts" / f"{spec.id}.csv"
+            part, trials = out / "parts" / f"{spec.id}.csv", out / "parts" / f"{spec.id}.trials.csv"
             rjob = RayJob(job.index, spec.id, job.seed, job.stream, {t: Path(p).read_bytes() for t, p in spec.keylogs.items()},
-                          part.read_bytes() if part.exists() else None, job.bf16)
+                          part.read_bytes() if part.exists() else None, job.bf16,
+                          trials.read_bytes() if trials.exists() else None)
             pending[task.remote(rjob, [shared], digest)] = spec.id
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)

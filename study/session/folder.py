@@ -7,6 +7,8 @@ that trains it.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import signal
 import threading
@@ -22,12 +24,15 @@ from study import outputs, results
 from study.errors import Stopped, UserError
 from study.manifest import FILE as MANIFEST
 from study.manifest import ParticipantEntry, SessionManifest
-from study.session.models import check_models
+from study.names import display
+from study.session.integrity import check_parts, check_same_config, protocol_difference, refusal
+from study.session.models import check_models, model_file_checksums
 from study.session.protocol import Protocol, id_problem
 from study.session.query_policy import manifest_entries
 from study.tasks import study_task_names
 
-SESSION_FILES = ("results.csv", "timing.json", "report.md", "report.html")
+SESSION_FILES = ("results.csv", "trials.csv", "trials.json", "timing.json", "report.md", "report.html")
+PART_SUFFIXES = (".csv", ".trials.csv", ".done")  # parts/<id><suffix>: a participant's files
 
 
 def _read_manifest(path: Path) -> dict:
@@ -48,7 +53,8 @@ def check_out_folder(protocol: Protocol, out: Path, fresh: bool) -> dict | None:
     manifest there (None for a new or empty folder). Changes nothing.
 
     A folder with files but no session.json is not a session folder, with or without --fresh;
-    one holding another study is refused; one holding another protocol of this study needs --fresh.
+    one holding another study is refused; one holding another protocol of this study (or an edited
+    one) needs --fresh (study.session.integrity names the checksums).
     """
     outputs.check_output_dir(out, "--out")
     manifest_path = out / MANIFEST
@@ -63,9 +69,9 @@ def check_out_folder(protocol: Protocol, out: Path, fresh: bool) -> dict | None:
     if old.get("study") != protocol.study:
         raise UserError(f"{manifest_path}: holds a session of study {old.get('study')!r}, not {protocol.study!r}; "
                         "nothing was changed; choose another --out")
-    if not fresh and old.get("protocol_sha256") != protocol.sha256:
-        raise UserError(f"{out}: holds a session of another protocol (or an edited one); "
-                        "pass --fresh to start over or --out for a new folder")
+    differs = protocol_difference(old, protocol)
+    if not fresh and differs:
+        raise refusal(out, [differs])
     return old
 
 
@@ -76,9 +82,9 @@ def clear_previous_session(out: Path, old: dict) -> None:
     ids = [p.get("id") for p in people if isinstance(p, dict)]
     ids = [i for i in ids if isinstance(i, str) and id_problem(i) is None]
     tasks = [t for t in old.get("tasks", []) if t in study_task_names()] if isinstance(old.get("tasks"), list) else []
-    names = [*(f"parts/{i}{ext}" for i in ids for ext in (".csv", ".csv.tmp", ".done", ".done.tmp")),
+    names = [*(f"parts/{i}{ext}{tmp}" for i in ids for ext in PART_SUFFIXES for tmp in ("", ".tmp")),
              *(f"{i}.rrd" for i in ids), *SESSION_FILES, *(f"{n}.tmp" for n in SESSION_FILES),
-             *(f"figures/{t}_{kind}.png" for t in tasks for kind in ("box", "kl_steps"))]
+             *(f"figures/{t}_{kind}.{ext}" for t in tasks for kind in ("box", "kl_steps") for ext in ("png", "svg"))]
     for name in names:
         (out / name).unlink(missing_ok=True)
     for sub in ("parts", "figures"):
@@ -90,7 +96,7 @@ def remove_unfinished(protocol: Protocol, out: Path) -> None:
     """After a stop: the temporary files an interrupted atomic write may leave, and the recordings
     of participants that did not finish (a stopped worker cannot remove its own; a rerun
     rebuilds them)."""
-    names = [*(f"parts/{s.id}{ext}.tmp" for s in protocol.participants for ext in (".csv", ".done")),
+    names = [*(f"parts/{s.id}{ext}.tmp" for s in protocol.participants for ext in PART_SUFFIXES),
              *(f"{n}.tmp" for n in (MANIFEST, *SESSION_FILES)),
              *(f"{s.id}.rrd" for s in protocol.participants if not (out / "parts" / f"{s.id}.done").exists())]
     for name in names:
@@ -106,11 +112,15 @@ def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
 
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    resumed = (out / MANIFEST).is_file()
     try:
         yield
     except KeyboardInterrupt as err:
         signum = getattr(err, "signum", signal.SIGINT)
         remove_unfinished(protocol, out)
+        if not resumed and not (out / MANIFEST).is_file():  # stopped while the models were checked
+            raise Stopped(f"stopped by {signal.Signals(signum).name} before the session started: nothing was "
+                          f"written to {out}; run the same command again to start it", signum) from None
         done = sum((out / "parts" / f"{s.id}.done").exists() for s in protocol.participants)
         raise Stopped(f"stopped by {signal.Signals(signum).name}: {done} of {len(protocol.participants)} "
                       f"participant(s) finished and kept in {out}; run the same command again to resume",
@@ -120,13 +130,15 @@ def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _manifest(protocol: Protocol, checksums: dict) -> SessionManifest:
+def _manifest(protocol: Protocol, checksums: dict, files: dict, seed: int | None) -> SessionManifest:
+    """What this run's rows depend on; `seed` is the --seed override (None: the protocol's)."""
     return SessionManifest(
         study=protocol.study, protocol_file=str(protocol.path), protocol_sha256=protocol.sha256,
         protocol=protocol.raw, code_version=code_version(), tasks=list(protocol.tasks),
         methods=list(protocol.methods), episodes_per_task=protocol.episodes_per_task,
-        particles=protocol.particles, seed=protocol.seed, counterbalance=protocol.counterbalance, dv=results.DV,
-        measures=list(results.MEASURE_NAMES), model_preset=protocol.preset, checkpoints=checksums,
+        particles=protocol.particles, seed=protocol.seed if seed is None else seed,
+        overrides={} if seed is None else {"seed": seed}, counterbalance=protocol.counterbalance, dv=results.DV,
+        measures=list(results.MEASURE_NAMES), model_preset=protocol.preset, checkpoints=checksums, model_files=files,
         participants=[ParticipantEntry(s.id, "replay" if s.kind == "keylog" else s.kind, protocol.task_order(i), s.seed,
                                        None if protocol.record == "none" else f"{s.id}.rrd")
                       for i, s in enumerate(protocol.participants)],
@@ -141,33 +153,61 @@ _UNREAD = object()
 
 
 def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot"),
-            old: Any = _UNREAD) -> bool:
+            old: Any = _UNREAD, seed: int | None = None) -> bool:
     """Check the models (before touching the output folder), then the folder, and write the
-    session manifest. Nothing is trained here. Returns whether the live beliefs autocast to bf16:
-    as this CPU allows for a new session, as session.json says for a resumed one (so that it
-    reproduces the rows it already wrote). `old`: what `check_out_folder` returned, when the
-    caller has checked the folder already."""
+    session manifest; a resume must compute as the session it resumes did (else one sentence,
+    before anything changes). Nothing is trained here. Returns whether the live beliefs autocast
+    to bf16: as this CPU allows for a new session, as session.json says for a resumed one (so that
+    it reproduces the rows it already wrote). `old`: what `check_out_folder` returned, when the
+    caller has checked the folder already; `seed`: the --seed override."""
     checksums = check_models(protocol, checkpoints)
     if old is _UNREAD:
         old = check_out_folder(protocol, out, fresh)
-    if fresh and old is not None:
+    manifest = _manifest(protocol, checksums, model_file_checksums(protocol, checkpoints), seed)
+    if old is not None and not fresh:
+        check_same_config(out, old, manifest)
+        (out / f"{MANIFEST}.tmp").unlink(missing_ok=True)
+        return old.get("autocast", "bf16") == "bf16"  # sessions before the field always autocast
+    if old is not None:
         clear_previous_session(out, old)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{MANIFEST}.tmp").unlink(missing_ok=True)
-    if old is None or fresh:
-        manifest = _manifest(protocol, checksums)
-        manifest.write(out)
-        return manifest.autocast == "bf16"
-    return old.get("autocast", "bf16") == "bf16"  # sessions before the field always autocast
+    manifest.write(out)
+    return manifest.autocast == "bf16"
 
 
-def assemble_results(protocol: Protocol, out: Path) -> Path:
-    """Concatenate the participants' rows, in protocol order, into `results.csv`."""
+def _concatenate(out: Path, protocol: Protocol, suffix: str) -> str:
+    """The participants' parts `parts/<id><suffix>`, in protocol order, as one table's text."""
     header, body = None, []
     for spec in protocol.participants:
-        text = (out / "parts" / f"{spec.id}.csv").read_text(encoding="utf-8")
+        text = (out / "parts" / f"{spec.id}{suffix}").read_text(encoding="utf-8")
         first, _, rest = text.partition("\n")
         header = header or first
         body.append(rest)
-    outputs.atomic_write(out / "results.csv", header + "\n" + "".join(body))
+    return header + "\n" + "".join(body)
+
+
+def trial_levels(protocol: Protocol, text: str) -> dict[str, dict[str, str]]:
+    """The levels trials.json describes: the tasks, the robot-policy conditions, the human's
+    poses met in the table, and the two booleans."""
+    rows = list(csv.DictReader(io.StringIO(text)))
+    conditions = {c.id: c.label for i in range(len(protocol.participants)) for c in protocol.condition_order(i)}
+    poses = sorted({r["human_pose"] for r in rows})
+    return {"task": {t: display(t) for t in protocol.tasks},
+            "condition": {c: f"robot policy: {label}" for c, label in conditions.items()},
+            "human_pose": {p: "the task's default pose" if p == "default" else f"the task's pose {p!r}" for p in poses},
+            "agree": {"True": "the answer is the honest answer", "False": "it is not (a wrong or coarse answer)"},
+            "practice": {"True": "a practice exchange", "False": "an exchange of the study proper"}}
+
+
+def assemble_results(protocol: Protocol, out: Path) -> Path:
+    """Concatenate the participants' rows, in protocol order, into `results.csv` and their
+    exchanges into `trials.csv` (with its data dictionary `trials.json`), once every part
+    matches the checksums in its marker."""
+    check_parts(protocol, out)
+    trials = _concatenate(out, protocol, ".trials.csv")
+    sidecar = results.sidecar(results.TRIAL_FIELDS, trial_levels(protocol, trials))
+    outputs.atomic_write(out / "trials.csv", trials)
+    outputs.atomic_write(out / "trials.json", json.dumps(sidecar, indent=2, ensure_ascii=False) + "\n")
+    outputs.atomic_write(out / "results.csv", _concatenate(out, protocol, ".csv"))
     return out / "results.csv"

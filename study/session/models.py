@@ -12,6 +12,7 @@ from contextlib import closing
 from pathlib import Path
 from typing import Any
 
+from study.models import shipped
 from study.models.store import TaskModels, load_classifier, load_task_models
 from study.session.protocol import Protocol
 from study.session.query_policy import needs_ego_classifier
@@ -61,3 +62,22 @@ def check_models(protocol: Protocol, models: Path) -> dict:
             classifier(task_name, "ego", models)
     return checksums
 
+
+
+def model_paths(protocol: Protocol, models: Path) -> list[str]:
+    """Every model file a session of `protocol` reads from `models`, relative to it (shipped
+    layout or a raw training folder, as study.models.store reads them): what session.json
+    checksums and what a Ray worker is sent."""
+    names = [*protocol.methods, "perspective"]
+    views = ("world", "ego") if needs_ego_classifier(protocol) else ("world",)
+    if shipped.is_shipped(Path(models)):
+        return [f"{t}/{n}{ext}" for t in protocol.tasks for n in [*names, *map(shipped.classifier_name, views)]
+                for ext in (".json", ".safetensors")]
+    return [*(f"{t}/{n}.pt" for t in protocol.tasks for n in names),
+            *(f"classifiers/{t}_{v}.pt" for t in protocol.tasks for v in views)]
+
+
+def model_file_checksums(protocol: Protocol, models: Path) -> dict[str, str]:
+    """The sha256 of every file of `model_paths`, by relative path (after `check_models` has read
+    them all, so each one exists)."""
+    return {rel: shipped.file_sha256(Path(models) / rel) for rel in model_paths(protocol, models)}

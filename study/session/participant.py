@@ -2,17 +2,18 @@
 
 Each level is a small function. A step updates every method's live belief, scores it and logs it
 to the recording, and gives its result rows; an episode gives its rows to the participant's
-table (`parts/<id>.csv`, written atomically per finished episode); a task builds the live beliefs
-and the query design; the participant opens the recording and closes and verifies it.
+table (`parts/<id>.csv`) and its exchanges to its trials table (`parts/<id>.trials.csv`), both
+written atomically per finished episode; a task builds the live beliefs and the query design; the
+participant opens the recording and closes and verifies it.
 
-Crash safety: `parts/<id>.done` marks a participant whose recording closed and verified. A rerun
+Crash safety: `parts/<id>.done` marks a participant whose recording closed and verified, with
+the sha256 of its parts and recording (checked on a resume, study.session.integrity). A rerun
 re-runs an interrupted participant from its start (the recording is rebuilt); rows already
 written are kept and must be reproduced exactly, else it stops.
 """
 
 from __future__ import annotations
 
-import json
 import signal
 import time
 from contextlib import closing, suppress
@@ -33,7 +34,8 @@ from study.errors import UserError
 from study.evaluation import metrics
 from study.recording.verify import verify_recording
 from study.recording.writer import SessionRecording, dialog_entry
-from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns
+from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns, trial_columns
+from study.session.integrity import write_marker
 from study.session.models import classifier, task_models
 from study.session.people import make_participant
 from study.session.protocol import Protocol, load_protocol
@@ -65,6 +67,7 @@ class Run:
     job: Job
     protocol: Protocol
     table: results.TidyTable  # parts/<id>.csv
+    trials: results.TidyTable  # parts/<id>.trials.csv
     rec: SessionRecording | None
     session_time: float = 0.0  # simulated seconds (answers plus STEP_SECONDS per query)
     rerun_s: float = 0.0  # wall seconds spent logging to Rerun
@@ -135,20 +138,30 @@ def run_episode(run: Run, task: Any, participant: Any, lives: dict, clf: Any, de
     for i, lb in enumerate(lives.values()):
         lb.reset(seed=int(np.random.SeedSequence([study_seed, run.spec.seed, plan.episode, i]).generate_state(1)[0]))
     rows: list[dict] = []
+    trials: list[dict] = []
     step, values = None, {}
     for d in dialogue_steps(task, policy, participant, plan.prompt_episode, plan.seed, options=design.reset_options(plan)):
         step_rows, values = run_step(run, task, lives, clf, design, plan, d)
         rows += step_rows
+        trials += [trial_row(run, task.name, plan, talk)] if (talk := trial_columns(d, _fmt)) else []
         step = d.step
     rows += design.episode_rows(plan, run.base(task.name), step, values, _fmt)
     key = (task.name, plan.episode)
     try:
         if run.table.add(key, rows):
             run.written.append(key)
+        run.trials.add(key, trials)
     except ValueError:
         raise UserError(f"{run.table.path}: {run.spec.id} {task.name} episode {plan.episode} no longer reproduces "
                         "the rows written before the interruption (code or models changed); "
                         "start the study afresh with --fresh") from None
+
+
+def trial_row(run: Run, task: str, plan: Any, talk: dict[str, str]) -> dict[str, Any]:
+    """One row of trials.csv (study.results.TRIAL_FIELDS): the exchange and where it happened.
+    Practice is what the episode's plan says (False where the protocol marks no practice)."""
+    return {**run.base(task), "condition": plan.condition.id, "human_pose": plan.pose or "default",
+            "episode": plan.episode, **talk, "practice": str(bool(getattr(plan, "practice", False)))}
 
 
 def run_task(run: Run, task_name: str) -> None:
@@ -181,7 +194,7 @@ def _open_recording(protocol: Protocol, job: Job, out: Path, order: list[str]) -
         return None
     props = {"study": protocol.study, "participant": spec.id, "protocol_sha256": protocol.sha256,
              "code_version": code_version(), "kind": spec.kind,
-             "seeds": {"participant": spec.seed, "study": protocol.seed}, "task_order": ",".join(order)}
+             "seeds": {"participant": spec.seed, "study": protocol.seed if job.seed is None else job.seed}, "task_order": ",".join(order)}
     rec = SessionRecording(out / f"{spec.id}.rrd", props, list(protocol.methods), order, stream=job.stream,
                            query_gains=protocol.query_design, images=protocol.record == "full")
     _OPEN[out / f"{spec.id}.rrd"] = rec  # closed and removed by run_guarded if this run fails
@@ -200,14 +213,16 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
     parts = out / "parts"
     parts.mkdir(parents=True, exist_ok=True)
     part_path, done_path = parts / f"{spec.id}.csv", parts / f"{spec.id}.done"
+    trials_path = parts / f"{spec.id}.trials.csv"
     if done_path.exists():
         return {"participant": spec.id, "skipped": True}
-    if not all(outputs.is_within(p, out) for p in (part_path, done_path, out / f"{spec.id}.rrd")):
+    if not all(outputs.is_within(p, out) for p in (part_path, trials_path, done_path, out / f"{spec.id}.rrd")):
         raise UserError(f"{job.protocol_path}: participant id {spec.id!r} would write outside {out}; fix the id")
     fields = results.session_fields(protocol.query_design)
     order = protocol.task_order(job.index)
     t_start = time.perf_counter()
     run = Run(job, protocol, results.TidyTable(part_path, fields, key=("task", "episode")),
+              results.TidyTable(trials_path, results.TRIAL_FIELDS, key=("task", "episode")),
               _open_recording(protocol, job, out, order))
     for task_name in order:
         run_task(run, task_name)
@@ -216,7 +231,8 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
         run.rec.close()
         run.rerun_s += time.perf_counter() - t0
         verify_recording(out / f"{spec.id}.rrd")
-    outputs.atomic_write(done_path, json.dumps({"participant": spec.id, "episodes": len(run.table.groups)}) + "\n")
+    write_marker(done_path, spec.id, len(run.table.groups), part_path, trials_path,
+                 None if run.rec is None else out / f"{spec.id}.rrd")
     _OPEN.pop(out / f"{spec.id}.rrd", None)
     return {"participant": spec.id, "skipped": False, "written": len(run.written),
             "seconds": time.perf_counter() - t_start, "rerun_seconds": run.rerun_s}

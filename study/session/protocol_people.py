@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from study.session.protocol_checks import (
     ID_RULE,
     MAX_SEED,
@@ -106,6 +104,8 @@ def participant_groups(c: Checker, raw: dict, study_seed: int, taken: set[str]) 
             raise c.fail(f"{where}.distributions.{both[0]}", "is also fixed in params",
                          "give each parameter either a fixed value or a distribution")
         draws = {k: _distribution(c, f"{where}.distributions.{k}", v) for k, v in sorted(dists.items())}
+        import numpy as np  # here, not at the top: the schema check runs before any heavy import
+
         rng = np.random.default_rng([study_seed, g])
         for i in range(1, count + 1):
             pid = f"{prefix}{i:0{width}d}"

@@ -28,12 +28,13 @@ from study.session.folder import (
     prepare,
     remove_unfinished,
 )
+from study.session.integrity import finished_participants
 from study.session.participant import Job, run_guarded, worker_init
 from study.session.people import check_keylogs, dry_replay
 from study.session.protocol import Protocol, load_protocol
 
 
-def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,
+def run_study(protocol_path: str | Path | Protocol, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,
               report: bool = True, seed: int | None = None, checkpoints: str | Path = "models/pilot",
               stream: str | None = None, executor: str = "local", address: str | None = None) -> Path:
     """Run (or resume) every participant of a protocol; returns the recordings folder.
@@ -43,8 +44,10 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
     study.session.executors and docs/SCALE.md); both give byte-identical results.
 
     `checkpoints` is the models folder (shipped format, or a raw training folder); `stream` a
-    gRPC URL of a Rerun viewer that every participant's recording is also streamed to."""
-    protocol = load_protocol(protocol_path)
+    gRPC URL of a Rerun viewer that every participant's recording is also streamed to.
+    `protocol_path` may be a protocol `load_protocol` returned already (the CLI checks it before
+    the heavy imports)."""
+    protocol = protocol_path if isinstance(protocol_path, Protocol) else load_protocol(protocol_path)
     out = Path(out) if out else Path("recordings") / protocol.study
     old = check_out_folder(protocol, out, fresh)
     check_keylogs(protocol)
@@ -56,10 +59,11 @@ def run_study(protocol_path: str | Path, out: str | Path | None = None, jobs: in
 def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bool, seed: int | None,
                checkpoints: str | Path, stream: str | None, executor: str = "local",
                address: str | None = None, old: dict | None = None) -> Path:
-    bf16 = prepare(protocol, out, fresh, Path(checkpoints), old=old)
+    bf16 = prepare(protocol, out, fresh, Path(checkpoints), old=old, seed=seed)
     # who is finished is decided here, before any worker starts: a rerun of a finished study
-    # spawns nothing (each spawned worker costs seconds of imports before it can say "skipped")
-    finished = [(out / "parts" / f"{s.id}.done").exists() for s in protocol.participants]
+    # spawns nothing (each spawned worker costs seconds of imports before it can say "skipped");
+    # a finished participant whose part or recording no longer matches its marker runs again
+    finished = finished_participants(protocol, out)
     job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream, bf16)
                 for i, done in enumerate(finished) if not done]
     t0 = time.perf_counter()

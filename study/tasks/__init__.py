@@ -11,6 +11,7 @@ import importlib
 from typing import Any
 
 from leapt.config import ModelConfig
+from leapt.methods import TRAINABLE
 from leapt.presets import PRESETS, TrainPreset
 from study.tasks.base import CAMERAS, Step, Task, Truth
 from study.tasks.robot import RobotPolicy
@@ -72,8 +73,13 @@ def model_config(task: str) -> ModelConfig:
 
 
 def train_seed(task: str, method: str) -> int:
-    """The initialisation seed the presets train `method` on `task` with (default 0)."""
-    return task_class(task).train_seeds.get(method, 0)
+    """The initialisation seed the presets train `method` (a registered method or d_chi) on `task`
+    with (default 0); a task's `train_seeds` that names no such model is refused."""
+    seeds = task_class(task).train_seeds
+    unknown = sorted(set(seeds) - set(TRAINABLE))
+    if unknown:
+        raise ValueError(f"task {task!r}: train_seeds names {unknown}; expected some of {list(TRAINABLE)}")
+    return seeds.get(method, 0)
 
 
 __all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_policy", "make_task", "model_config",

@@ -48,7 +48,7 @@ class Task(ABC):
     model_settings: dict = {}
     #: initialisation seeds other than 0, per method (fixed before training, never chosen by results)
     train_seeds: dict[str, int] = {}
-    #: the evaluation's target: belief-PT KL minus the exact-sampler limit, nats (issue 10)
+    #: the evaluation's target: belief-PT KL minus the exact-sampler limit, nats
     gap_target: float = 0.2
     T: int
     vocab: Vocab
@@ -257,27 +257,23 @@ class Task(ABC):
 
     @classmethod
     def session_policy(cls, **params) -> RobotPolicy:
-        """The scripted robot of the study sessions (`study.tasks.make_policy`), with its policy
-        parameters; a task without one is not a study task."""
+        """The scripted robot of the study sessions (`study.tasks.make_policy`), with its parameters."""
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
 
     @classmethod
     def policy_param_problem(cls, key: str, value: Any) -> tuple[str, str] | None:
-        """What is wrong with the value of the scripted policy's parameter `key` (one of
-        :attr:`policy_params`), as (problem, fix) for the protocol's error; None when it is fine."""
+        """(problem, fix) for a bad value of the scripted policy's parameter `key`; None if fine."""
         return None
 
     @classmethod
     def honest_answer_for(cls, label: str, query: str) -> str:
-        """The honest answer to `query` when the hidden state is class `label` (the information-gain
-        robot's answer model)."""
+        """The honest answer to `query` when the hidden state is class `label` (the IG robot's model)."""
         raise ValueError(f"task {cls.name!r} has no answer model: it is not a study task")
 
     @classmethod
     def decide(cls, classes: list[str], belief: np.ndarray, asking: bool, last: bool) -> str:
-        """The information-gain robot's action given its belief over `classes`, whether it asks a
-        query this step and whether this is its last decision; an action starting with
-        :attr:`commit_prefix` commits it."""
+        """The information-gain robot's action from its belief over `classes`, whether it asks this
+        step and whether this is its last decision (:attr:`commit_prefix` commits it)."""
         raise ValueError(f"task {cls.name!r} has no information-gain robot: it is not a study task")
 
     @classmethod
@@ -287,9 +283,13 @@ class Task(ABC):
 
     @classmethod
     @abstractmethod
-    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
-        """Evaluation episode ``episode`` under the paper's test condition, balanced over the
-        hidden states by ``episode`` (`study.evaluation.plans.episode_plan` draws ``reset_seed``)."""
+    def test_block(cls) -> list[dict]:
+        """Every hidden-state cell of the evaluation once (walked in whole blocks, seeded order)."""
+
+    @classmethod
+    @abstractmethod
+    def test_plan(cls, cell: dict, reset_seed: int) -> TestPlan:
+        """The test episode of one `test_block` cell under the paper's test condition."""
 
     @abstractmethod
     def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:

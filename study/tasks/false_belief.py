@@ -216,14 +216,20 @@ class FalseBelief(Task):
     belief_accuracy_measured = True  # the paper's false-belief measure: is each stream's belief right?
 
     @classmethod
-    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
-        """Switched on odd episodes; drill box and red side balanced. The robot swaps the boxes
-        with its own action, as in training (step 1 -> 2, the human away)."""
-        switched = episode % 2 == 1
-        opts = {"drill_box": ("red", "green")[(episode // 2) % 2], "red_side": (episode // 4) % 2,
-                "robot_pose": "behind"}
+    def test_block(cls) -> list[dict]:
+        """Both drill boxes on both sides, switched and not switched: 8 cells."""
+        return [{"drill_box": box, "red_side": side, "switched": switched}
+                for switched in (False, True) for box in ("red", "green") for side in (0, 1)]
+
+    @classmethod
+    def test_plan(cls, cell: dict, reset_seed: int) -> TestPlan:
+        """The cell's drill box and red-box side. Where switched, the robot swaps the boxes with
+        its own action, as in training (step 1 -> 2, the human away)."""
+        switched, box, side = bool(cell["switched"]), str(cell["drill_box"]), int(cell["red_side"])
+        opts = {"drill_box": box, "red_side": side, "robot_pose": "behind"}
         return TestPlan("switched" if switched else "not_switched", reset_seed, opts, "drill_box", ["red", "green"],
-                        swap_at=1 if switched else None)
+                        swap_at=1 if switched else None,
+                        hidden=f"drill in {box}, red box at side {side}")
 
     def test_actor(self, plan: TestPlan):
         return lambda step: (("swap_boxes" if plan.swap_at == step.t else "idle"), "none")

@@ -294,9 +294,16 @@ class FetchTool(Task):
         return final_state.get("fetched") == final_state.get("instruction")
 
     @classmethod
-    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
-        """The instruction cycles through the six tools."""
-        return TestPlan("honest", reset_seed, {"instruction": episode % 6}, "instruction", list(range(6)))
+    def test_block(cls) -> list[dict]:
+        """Every one of the six tools once as the instruction."""
+        return [{"instruction": i} for i in range(len(TOOLS))]
+
+    @classmethod
+    def test_plan(cls, cell: dict, reset_seed: int) -> TestPlan:
+        """The cell's instruction, answered honestly."""
+        i = int(cell["instruction"])
+        return TestPlan("honest", reset_seed, {"instruction": i}, "instruction", list(range(len(TOOLS))),
+                        hidden=TOOLS[i])
 
     def test_actor(self, plan: TestPlan):
         def act(step: Step) -> tuple[str, str]:

@@ -341,13 +341,18 @@ class TableAssembly(Task):
         return bool(final_state.get("assembled"))
 
     @classmethod
-    def test_plan(cls, episode: int, reset_seed: int) -> TestPlan:
-        """A random hole; the human on the near side, low enough to see socket and peg; the
+    def test_block(cls) -> list[dict]:
+        """Every one of the 13 holes once."""
+        return [{"hole": h} for h in range(13)]
+
+    @classmethod
+    def test_plan(cls, cell: dict, reset_seed: int) -> TestPlan:
+        """The cell's hole; the human on the near side, low enough to see socket and peg; the
         robot high, behind it."""
-        rng = np.random.default_rng(reset_seed)
-        hole = int(rng.integers(13))
+        hole = int(cell["hole"])
         return TestPlan("human_near_low", reset_seed, {"hole": hole, "table_x": 0.0, "human": (0.0, 0.45),
-                                                      "robot": (0.0, 1.25)}, "hole", list(range(13)))
+                                                      "robot": (0.0, 1.25)}, "hole", list(range(13)),
+                        hidden=f"hole {hole}")
 
     def stream_resampling(self):
         """Only where the robot moved no table into the step: h is the bin of d = hole - table,

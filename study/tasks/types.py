@@ -43,6 +43,7 @@ class TestPlan:
     hypothesis_key: str  # the reset option that sets the hidden state
     hypotheses: list
     swap_at: int | None = None  # False-Belief: the step at which the robot swaps the boxes
+    hidden: str = ""  # the hidden-state cell of the task's test block, as a reader names it
 
 
 @dataclass
