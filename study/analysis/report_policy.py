@@ -28,7 +28,7 @@ POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cann
 TARGET_TOLERANCE = 0.10  # the model-driven policy's target: within 10 % of the Bayes-driven one
 
 
-def _condition_roles(session: SessionManifest) -> dict[str, str]:
+def condition_roles(session: SessionManifest) -> dict[str, str]:
     """Which condition is the scripted, the model-driven and the Bayes-driven policy."""
     roles: dict[str, str] = {}
     for c in session.design.get("conditions", []):
@@ -51,7 +51,7 @@ def policy_analysis(df: pd.DataFrame, task: str, measure: str, conditions: list[
     return analyze(cells, "value", "condition", "participant", order=conditions, padjust=padjust, source=source)
 
 
-def _wide(df: pd.DataFrame, task: str, measure: str, conditions: list[str]) -> pd.DataFrame:
+def policy_means(df: pd.DataFrame, task: str, measure: str, conditions: list[str]) -> pd.DataFrame:
     """Participant × condition means of one robot measure (complete participants only)."""
     sub = df[(df["task"] == task) & (df["measure"] == measure) & (df["method"] == ROBOT_METHOD)]
     wide = sub.groupby(["participant", "condition"])["value"].mean().unstack()
@@ -72,7 +72,7 @@ def _paired(res: RMAnalysis | None, wide: pd.DataFrame, a: str, b: str) -> tuple
     return float(diff.mean()), float(sps.ttest_1samp(diff, 0.0).pvalue), "unc."
 
 
-def _target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: dict[str, RMAnalysis],
+def policy_target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: dict[str, RMAnalysis],
                  roles: dict[str, str]) -> list[list[str]]:
     """The query-policy targets of one task: fewer useless queries than scripted (significant), not
     worse on correct actions, within 10 % of the Bayes-driven policy on every measure."""
@@ -80,7 +80,7 @@ def _target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: di
     s, m, b = roles.get("scripted"), roles.get("model"), roles.get("bayes")
     for measure, lower, text in (("useless_queries", True, "asks fewer useless queries than"),
                                  ("correct_action", False, "is not worse on correct actions than")):
-        wide = _wide(df, task, measure, conditions)
+        wide = policy_means(df, task, measure, conditions)
         if not (s and m) or s not in wide or m not in wide or wide.empty:
             continue
         diff, p, kind = _paired(results.get(measure), wide, m, s)
@@ -89,7 +89,7 @@ def _target_rows(df: pd.DataFrame, task: str, conditions: list[str], results: di
                      "met" if ok else "missed"])
     if m and b:
         for measure, _ in POLICY_MEASURES:
-            wide = _wide(df, task, measure, conditions)
+            wide = policy_means(df, task, measure, conditions)
             if m not in wide or b not in wide or wide.empty:
                 continue
             mm, mb = float(wide[m].mean()), float(wide[b].mean())
@@ -120,7 +120,7 @@ def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: lis
                     f"above ({padjust}-adjusted paired post-hocs). Formula: docs/MODELS.md, \"Query policies\".")]
     if len(conditions) < 2:
         return blocks + [Block("para", "Only one policy condition: nothing to compare.")]
-    roles = _condition_roles(session)
+    roles = condition_roles(session)
     robot = df[df["method"] == ROBOT_METHOD]
     for task in session.tasks:
         blocks += _policy_task_blocks(df, robot[robot["task"] == task], task, methods, conditions,
@@ -140,7 +140,7 @@ def _policy_task_blocks(df: pd.DataFrame, sub: pd.DataFrame, task: str, methods:
     measure_blocks, results = _policy_measure_blocks(df, task, conditions, labels, source, padjust)
     blocks += measure_blocks
     blocks += _final_kl_blocks(df, task, methods, conditions, source, padjust)
-    targets = _target_rows(df, task, conditions, results, roles)
+    targets = policy_target_rows(df, task, conditions, results, roles)
     if targets:
         blocks += [Block("heading", f"{title}: targets", level=3),
                    Block("table", headers=["Target", "Measured", "Verdict"], rows=targets)]

@@ -32,9 +32,9 @@ from study.evaluation.uncertainty import (
     BOOTSTRAP_DRAWS,
     Target,
     bootstrap_draws,
+    figure_terms,
     interval,
     verdict,
-    wins,
 )
 from study.tasks import task_class
 
@@ -43,25 +43,11 @@ FB_CONTENDER, FB_BASELINE = 0.95, 0.6  # per-stream accuracy: contenders at leas
 
 
 def target_figures(df: pd.DataFrame) -> dict[str, float]:
-    """The target figures of one evaluation (its tidy rows), keyed ``task/figure``."""
-    out: dict[str, float] = {}
-    bp = df[df.measure == "belief_pt_kl"]
-    for task, g in bp.groupby("task"):
-        limit = g[g.method == LIMIT].value.mean()
-        for m in CONTENDERS:
-            if (g.method == m).any():
-                out[f"{task}/gap/{m}"] = float(g[g.method == m].value.mean() - limit)
-        wide = g.pivot_table(index=["episode", "step"], columns="method", values="value")
-        won = wins(wide[wide[LIMIT] > 0], CONTENDERS, BASELINES) if LIMIT in wide.columns else None
-        if won is not None and len(won):
-            out[f"{task}/wins"] = float(won.mean())
-    fb = df[(df.measure == "fb_cond_accuracy")]
-    if len(fb):
-        for task, per_task in fb.groupby("task"):
-            last = per_task[per_task.step == per_task.step.max()]
-            for (cond, m), g in last.groupby(["condition", "method"]):
-                out[f"{task}/fb/{cond}/{m}"] = float(g.value.mean())
-    return out
+    """The target figures of one evaluation (its tidy rows), keyed ``task/figure``: the per-episode
+    terms of `study.evaluation.uncertainty.figure_terms` at equal episode weights, so the point
+    figures and their bootstrap come from one computation."""
+    return {key: float(terms.value(np.ones((1, len(terms.episodes))))[0])
+            for key, terms in figure_terms(df, CONTENDERS, BASELINES).items()}
 
 
 def gap_target(task: str) -> float:
@@ -122,7 +108,7 @@ def target_rows(results: list[pd.DataFrame], draws: int = BOOTSTRAP_DRAWS) -> li
     return rows
 
 
-def _target_text(key: str) -> str:
+def target_text(key: str) -> str:
     t = target_of(key)
     return "–" if t is None else f"{'≤' if t.upper else '≥'} {round(t.bound + (1e-9 if t.upper else 0), 3):g}"
 
@@ -137,7 +123,7 @@ def targets_markdown(results: list[pd.DataFrame], labels: list[str] | None = Non
     for r in rows:
         per = " | ".join("–" if c is None else f"{c[0]:.3f} [{c[1]:.3f}, {c[2]:.3f}]" for c in r.per_seed)
         spread = f"{r.mean:.3f} ± {r.sd:.3f}" if np.isfinite(r.sd) else f"{r.mean:.3f}"
-        lines.append(f"| {r.key} | {per} | {spread} | [{r.low:.3f}, {r.high:.3f}] | {_target_text(r.key)} | {r.verdict} |")
+        lines.append(f"| {r.key} | {per} | {spread} | [{r.low:.3f}, {r.high:.3f}] | {target_text(r.key)} | {r.verdict} |")
     return "\n".join(lines)
 
 

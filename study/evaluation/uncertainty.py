@@ -99,8 +99,7 @@ def bootstrap_weights(strata: np.ndarray, draws: int, seed: int) -> np.ndarray:
     for s in sorted(set(strata)):
         idx = np.flatnonzero(strata == s)
         picks = idx[rng.integers(len(idx), size=(draws, len(idx)))]
-        for col in range(picks.shape[1]):
-            np.add.at(w, (np.arange(draws), picks[:, col]), 1.0)
+        np.add.at(w, (np.repeat(np.arange(draws), len(idx)), picks.ravel()), 1.0)
     return w
 
 
@@ -108,9 +107,12 @@ def bootstrap_draws(df: pd.DataFrame, contenders: Sequence[str], baselines: Sequ
                     draws: int = BOOTSTRAP_DRAWS, seed: int = 0) -> dict[str, tuple[float, np.ndarray]]:
     """Every target figure of one evaluation: its value and `draws` bootstrap values."""
     out = {}
+    weights: dict[bytes, np.ndarray] = {}  # one set of draws per task: its figures share the strata
     for key, terms in figure_terms(df, contenders, baselines).items():
-        w = bootstrap_weights(terms.strata, draws, seed)
-        out[key] = (float(terms.value(np.ones((1, len(terms.episodes))))[0]), terms.value(w))
+        cache = "\0".join(terms.strata).encode()
+        if cache not in weights:
+            weights[cache] = bootstrap_weights(terms.strata, draws, seed)
+        out[key] = (float(terms.value(np.ones((1, len(terms.episodes))))[0]), terms.value(weights[cache]))
     return out
 
 

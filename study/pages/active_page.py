@@ -11,10 +11,10 @@ from study.analysis.report import readable
 from study.analysis.report_load import ROBOT_METHOD, load_results, load_session
 from study.analysis.report_policy import (
     POLICY_MEASURES,
-    _condition_roles,
-    _target_rows,
-    _wide,
+    condition_roles,
     policy_analysis,
+    policy_means,
+    policy_target_rows,
     query_policy_blocks,
 )
 from study.analysis.report_render import Block
@@ -43,7 +43,7 @@ def _design_text(session: SessionManifest) -> str:
 def _verdicts(df, session: SessionManifest, source: str) -> list[str]:
     """One row per task and target, from the report's own target rows."""
     conditions = [c["id"] for c in session.design["conditions"]]
-    roles = _condition_roles(session)
+    roles = condition_roles(session)
     body = []
     for task in session.tasks:
         results = {}
@@ -52,7 +52,7 @@ def _verdicts(df, session: SessionManifest, source: str) -> list[str]:
                 results[measure] = policy_analysis(df, task, measure, conditions, source)
             except UserError:
                 continue
-        for target, measured, verdict in _target_rows(df, task, conditions, results, roles):
+        for target, measured, verdict in policy_target_rows(df, task, conditions, results, roles):
             body.append([display(task), readable(target), measured, f"**{verdict}**"])
     return md_table(["task", "target", "measured", "verdict"], body)
 
@@ -81,7 +81,7 @@ def render(root: Path) -> str:
     session = load_session(folder)
     df = load_results(folder, session)
     source = (FOLDER / "results.csv").as_posix()
-    wide_ok = all(not _wide(df, t, "useless_queries", [c["id"] for c in session.design["conditions"]]).empty
+    wide_ok = all(not policy_means(df, t, "useless_queries", [c["id"] for c in session.design["conditions"]]).empty
                   for t in session.tasks)
     lines = ["# Query policies: results (`protocols/active.toml`)", "",
              "<!-- Written by `leapt-study pages` from results/active/; edit the generator (study/pages/), "

@@ -12,7 +12,7 @@ import pandas as pd
 
 from leapt.methods import BASELINES, CONTENDERS
 from study.evaluation.episode import LIMIT
-from study.evaluation.targets import TargetRow, _target_text, target_rows
+from study.evaluation.targets import TargetRow, target_rows, target_text
 from study.names import display
 from study.pages.evaluations import Evaluation, load_evaluations
 from study.pages.text import f3, md_table, range_text
@@ -78,9 +78,9 @@ def _target_table(task: str, evs: list[Evaluation], rows: list[TargetRow]) -> li
             "seeds met"]
     body = [[_figure_name(r.key), *[_ci(c) for c in r.per_seed],
              f"{f3(r.mean)} ± {f3(r.sd)}" if np.isfinite(r.sd) else f3(r.mean),
-             f"[{f3(r.low)}, {f3(r.high)}]", _target_text(r.key), f"**{r.verdict}**",
+             f"[{f3(r.low)}, {f3(r.high)}]", target_text(r.key), f"**{r.verdict}**",
              f"{r.seeds_met} of {sum(c is not None for c in r.per_seed)}"]
-            for r in rows if r.key.startswith(f"{task}/") and _target_text(r.key) != "–"]
+            for r in rows if r.key.startswith(f"{task}/") and target_text(r.key) != "–"]
     return [f"### {display(task)}", "", *md_table(head, body), ""]
 
 
@@ -100,11 +100,10 @@ def _mean_kl(evs: list[Evaluation]) -> pd.DataFrame:
     return pd.concat(per, axis=1)
 
 
-def _kl_table(by_task: dict[str, list[Evaluation]]) -> list[str]:
+def _kl_table(kl: dict[str, pd.DataFrame]) -> list[str]:
     methods = (*CONTENDERS, *BASELINES, LIMIT)
     body = []
-    for task, evs in by_task.items():
-        table = _mean_kl(evs)
+    for task, table in kl.items():
         for measure, name in MEASURES:
             cells = []
             for m in methods:
@@ -115,14 +114,13 @@ def _kl_table(by_task: dict[str, list[Evaluation]]) -> list[str]:
     return md_table(["task", "measure", *[display(m) if m != LIMIT else "exact sampler" for m in methods]], body)
 
 
-def _seed_means(evs: list[Evaluation], measure: str) -> dict[str, float]:
-    table = _mean_kl(evs)
+def _seed_means(table: pd.DataFrame, measure: str) -> dict[str, float]:
     return {m: float(np.nanmean(table.loc[(measure, m)].to_numpy(float)))
             for m in (*CONTENDERS, *BASELINES, LIMIT) if (measure, m) in table.index}
 
 
-def _claim(task: str, evs: list[Evaluation], measure: str, name: str) -> str:
-    means = _seed_means(evs, measure)
+def _claim(task: str, table: pd.DataFrame, measure: str) -> str:
+    means = _seed_means(table, measure)
     leapt = [means[m] for m in CONTENDERS if m in means]
     base = [means[m] for m in BASELINES if m in means]
     if not leapt or not base:
@@ -134,7 +132,7 @@ def _claim(task: str, evs: list[Evaluation], measure: str, name: str) -> str:
             + f" (exact sampler {f3(means.get(LIMIT, float('nan')))})")
 
 
-def _paper_section(by_task: dict[str, list[Evaluation]], rows: list[TargetRow]) -> list[str]:
+def _paper_section(kl: dict[str, pd.DataFrame], rows: list[TargetRow]) -> list[str]:
     out = ["## Does it reproduce the paper? (Section IV-B)", "",
            "Mean KL over steps and episodes, mean over the seeds evaluated; \"reproduced\" where both LEAPT "
            "models are below both baselines, \"partly\" where one is.", ""]
@@ -142,7 +140,7 @@ def _paper_section(by_task: dict[str, list[Evaluation]], rows: list[TargetRow]) 
               ("visual_pt_kl", "Visual PT", "what the human sees"),
               ("belief_pt_kl", "Belief PT", "LEAPT better infers the other agent's beliefs"))
     for measure, title, quote in claims:
-        parts = "; ".join(_claim(t, evs, measure, title) for t, evs in by_task.items())
+        parts = "; ".join(_claim(t, table, measure) for t, table in kl.items())
         out += [f"- **{title}** (\"{quote}\"): {parts}."]
     fb = {r.key.split("/", 3)[3]: r for r in rows if r.key.startswith("false_belief/fb/switched/")}
     if fb:
@@ -177,7 +175,7 @@ def _missed_section(by_task: dict[str, list[Evaluation]], rows: list[TargetRow])
     for r in open_rows:
         task = r.key.split("/")[0]
         out.append(f"- **{display(task)}, {_figure_name(r.key)}: {r.verdict}** (mean {f3(r.mean)}, 95 % CI "
-                   f"[{f3(r.low)}, {f3(r.high)}], target {_target_text(r.key)}).")
+                   f"[{f3(r.low)}, {f3(r.high)}], target {target_text(r.key)}).")
     ta = by_task.get("table_assembly")
     if ta and any(r.key.startswith("table_assembly/") for r in open_rows):
         out += ["", *_table_assembly_diagnosis(ta[0])]
@@ -215,8 +213,9 @@ def render(root: Path) -> str:
     lines += ["## Targets", "", VERDICT_RULE, ""]
     for task, evs in by_task.items():
         lines += _target_table(task, evs, [r for r in rows if r.key.startswith(f"{task}/")])
-    lines += ["## Mean KL over steps and episodes (mean ± sd over the seeds evaluated)", "", *_kl_table(by_task), ""]
-    lines += _paper_section(by_task, rows)
+    kl = {t: _mean_kl(evs) for t, evs in by_task.items()}  # once per task: the KL table and the claims read it
+    lines += ["## Mean KL over steps and episodes (mean ± sd over the seeds evaluated)", "", *_kl_table(kl), ""]
+    lines += _paper_section(kl, rows)
     lines += _missed_section(by_task, rows)
     lines += [FOOTER]
     return "\n".join(lines).rstrip("\n") + "\n"

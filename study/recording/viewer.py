@@ -56,7 +56,8 @@ def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, 
     path = Path(path).resolve()
     entities = read_entities(path)
     tasks = list(read_properties(path).get("session", {}).get("tasks", []))
-    # ViewerClient.spawn has no bind address (its viewer listens on 0.0.0.0): start our own.
+    # ViewerClient.spawn takes no bind address and would listen on every interface: start our own
+    # viewer, bound to loopback.
     url, proc = spawn_viewer(port, headless=True)
     reports: dict[str, list[str]] = {}
     try:
