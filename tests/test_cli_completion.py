@@ -64,10 +64,13 @@ def test_the_zsh_script_is_a_compdef_of_every_command(tmp_path):
     path.write_text(text)
     subprocess.run(["zsh", "-n", str(path)], check=True)
     # as ~/.zshrc loads it: after compinit, `eval "$(leapt-study completion zsh)"` registers the function
+    # (some images ship zsh without its function files: then there is no completion system to load into)
+    if subprocess.run(["zsh", "-f", "-c", "autoload -U +X compinit"], capture_output=True).returncode:
+        pytest.skip("this zsh has no completion system (compinit's function file is absent); text checks only")
     load = (f"autoload -U compinit && compinit -u -d {tmp_path / 'zcompdump'}\n"
             f'eval "$(<{path})"\nprint -- "${{_comps[leapt-study]}}"')
-    out = subprocess.run(["zsh", "-f", "-c", load], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == re.search(r"compdef (\S+) -N leapt-study", text).group(1)
+    done = subprocess.run(["zsh", "-f", "-c", load], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == re.search(r"compdef (\S+) -N leapt-study", text).group(1), done.stderr
 
 
 def test_the_command_prints_the_script(capsys):
