@@ -18,7 +18,7 @@ before a deterministic model's one latent ran in fp32 (the same bits for the sto
 median of the per-step ratios). The "copies" row is the step with the image conversions and activations as they were before
 they ran in place (the same values, more allocations).
 
-The "session" rows are the whole step of a study session (``study.session.participant.measure_step``:
+The "session" rows are the whole step of a study session (``study.session.levels.measure_step``:
 ``observe`` with the human streams, the robot's and the simulated human's task-complete samples
 classified by the world classifier, the human's views), with autocast as a session decides it
 (``leapt.nets.native_bf16``); "session, before" is the same step with the decoders' input Linear
@@ -44,7 +44,7 @@ from leapt.models import METHODS  # noqa: E402
 from leapt.nets import native_bf16  # noqa: E402
 from leapt.train import build_module  # noqa: E402
 from study.errors import UserError  # noqa: E402
-from study.evaluation.classifiers import Classifier  # noqa: E402
+from study.instrument.classifiers import Classifier  # noqa: E402
 from study.tasks import model_config  # noqa: E402
 
 
@@ -93,7 +93,7 @@ def _before_session_changes():
     saved = (nets.subpixel_transpose, nets.linear_then_transpose, Classifier.predict)
 
     def predict(self, images, batch: int = 256):
-        from study.evaluation.classifiers import to_input
+        from study.instrument.classifiers import to_input
 
         with torch.no_grad():
             x = to_input(images)
@@ -131,7 +131,7 @@ def _recasting_weights():
 
 
 def session_step(live: LiveBelief, step: dict, clf) -> None:
-    """What a study session computes per method and step (study.session.participant.measure_step)."""
+    """What a study session computes per method and step (study.session.levels.measure_step)."""
     live.observe(step)
     clf.predict(np.asarray(live.sample_world()["world_image"]))
     clf.predict(np.asarray(live.predict_human_belief()["world_image"]))
@@ -140,7 +140,7 @@ def session_step(live: LiveBelief, step: dict, clf) -> None:
 
 def world_classifier(task: str, models: Path):
     """The task's world classifier from the models folder (None when there is none)."""
-    from study.models.store import load_classifier
+    from study.trained.store import load_classifier
 
     try:
         return load_classifier(task, "world", models)
@@ -150,8 +150,8 @@ def world_classifier(task: str, models: Path):
 
 
 def load(task: str, method: str, models: Path, specs):
-    from study.models import shipped
-    from study.models.store import load_module
+    from study.trained import shipped
+    from study.trained.store import load_module
 
     if (models / task / f"{method}.pt").exists() or shipped.sidecar_path(models, task, method).exists():
         return load_module(task, method, None, models)[0]

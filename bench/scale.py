@@ -90,7 +90,7 @@ def main() -> None:
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     if args.write_protocol:
-        from study.session.protocol import load_protocol
+        from study.session.protocol.load import load_protocol
 
         path = Path(args.write_protocol)
         path.write_text(protocol_text(args.participants, path.stem, episodes=args.episodes, record=args.record),

@@ -2,7 +2,7 @@
 
 `study.tasks.REGISTRY` names every task ("name": "module:Class"), but importing `study.tasks` loads
 MuJoCo and the task base classes (a second or more at every start-up). The CLI's parsers (choices
-such as `--task`) and the protocol's schema check (`study.session.protocol_schema`) need only the
+such as `--task`) and the protocol's schema check (`study.session.protocol.schema`) need only the
 names, so they read them here: from the registry's source and, for whether a task is a study task,
 the `study_task = True` line of its class. Once `study.tasks` is imported (a test may register more
 tasks at run time) the live registry answers instead. `tests/test_cli_startup.py` holds the two in
@@ -75,7 +75,7 @@ def declares_study_task(entry: str) -> bool | None:
 
 def study_task_names() -> tuple[str, ...]:
     """The tasks a protocol may study. Read from the source, a task whose class does not say is
-    kept (the full check, `study.session.protocol`, decides it with the class itself)."""
+    kept (the full check, `study.session.protocol.load`, decides it with the class itself)."""
     live = _live()
     if live:
         return live.study_task_names()

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from study.evaluation import metrics
-from study.evaluation.classifiers import Classifier, render_example
+from study.instrument.classifiers import Classifier, render_example
 from study.tasks import Task, make_task
 
 Sampler = Callable[[np.ndarray, int, np.random.Generator], np.ndarray]

@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from study.collect import collect_dataset
-from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
-from study.models.training import train_task_models
-from study.session.protocol import METHODS
+from study.instrument.classifiers import TrainConfig, checkpoint_path, train_classifier
+from study.session.protocol.load import METHODS
+from study.trained.training import train_task_models
 
 TASKS = ("fetch_tool", "table_assembly")
 

@@ -12,7 +12,7 @@ import torch
 
 from leapt.nets import native_bf16
 from study.session.folder import prepare
-from study.session.protocol import load_protocol
+from study.session.protocol.load import load_protocol
 
 SMOKE = Path(__file__).resolve().parents[1] / "protocols" / "smoke.toml"
 

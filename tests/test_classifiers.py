@@ -9,8 +9,8 @@ import pytest
 from oracle import _counts, scenario_truth, score_reference
 
 from study.cli import main
-from study.evaluation import classifiers as C
 from study.evaluation import metrics
+from study.instrument import classifiers as C
 from study.tasks.fetch_tool import TOOLS
 
 SMALL = C.TrainConfig(n_train_per_class=60, n_test_per_class=30, epochs=8)

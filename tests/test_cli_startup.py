@@ -45,7 +45,7 @@ def test_a_bad_protocol_is_refused_before_any_heavy_import(tmp_path):
 
 
 def test_the_protocol_schema_module_imports_nothing_heavy():
-    code = (f"import sys\nimport study.session.protocol_schema\nprint([m for m in {HEAVY!r} if m in sys.modules])")
+    code = (f"import sys\nimport study.session.protocol.schema\nprint([m for m in {HEAVY!r} if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -107,7 +107,7 @@ def test_ctrl_c_during_model_loading_says_nothing_was_written(tmp_path, monkeypa
 def test_ctrl_c_after_the_session_started_counts_what_was_kept(tmp_path, finished):
     from study.errors import Stopped
     from study.session.folder import clean_stop
-    from study.session.protocol import load_protocol
+    from study.session.protocol.load import load_protocol
 
     protocol = load_protocol(SMOKE)
     out = tmp_path / "out"

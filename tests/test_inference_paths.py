@@ -1,7 +1,7 @@
 """The inference-only computation paths give what the training paths give.
 
 A live step runs the decoders' input Linear and first transposed conv as one Linear, their last
-layer as a sub-pixel convolution and the classifiers with their BatchNorms folded (leapt.nets.subpixel_transpose, study.evaluation.classifiers); these
+layer as a sub-pixel convolution and the classifiers with their BatchNorms folded (leapt.nets.subpixel_transpose, study.instrument.classifiers); these
 tests hold them to the plain modules, including after the weights change.
 """
 
@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from leapt.nets import ConvDecoder, linear_then_transpose, subpixel_transpose, subpixel_weight
-from study.evaluation.classifiers import Classifier, SmallCNN, folded_features, to_input
+from study.instrument.classifiers import Classifier, SmallCNN, folded_features, to_input
 
 
 @pytest.mark.parametrize(("cin", "cout", "size"), [(16, 3, 8), (7, 5, 3), (32, 16, 4)])

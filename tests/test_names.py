@@ -9,7 +9,7 @@ from study import names
 from study.analysis import report
 from study.evaluation import figures
 from study.recording import writer as recording
-from study.session import protocol
+from study.session.protocol import load as protocol
 from study.tasks import REGISTRY, make_policy, study_task_names, task_class
 from study.tasks.base import Task
 

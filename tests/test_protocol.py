@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from study.errors import UserError
-from study.session.protocol import load_protocol
+from study.session.protocol.load import load_protocol
 
 PILOT = Path("protocols/pilot.toml")
 

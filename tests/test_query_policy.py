@@ -18,7 +18,7 @@ import pytest
 from participants.base import QueryPrompt
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study.errors import UserError
-from study.session.protocol import load_protocol, williams_orders
+from study.session.protocol.load import load_protocol, williams_orders
 from study.session.query_policy import (
     POPULATION_COARSE_RATE,
     POPULATION_ERROR_RATE,

@@ -239,8 +239,8 @@ def test_worker_gets_only_the_model_files_it_needs(ckpt, local, tmp_path):
     """No shared filesystem: what a worker is sent is enough to load every model (a copy of just
     those files is a complete models folder), and none of the driver's paths are needed."""
     from study.session.executors import model_files
-    from study.session.models import check_models
-    from study.session.protocol import load_protocol
+    from study.session.loaded_models import check_models
+    from study.session.protocol.load import load_protocol
 
     files = model_files(ckpt, load_protocol(SMOKE))
     copy = tmp_path / "models"

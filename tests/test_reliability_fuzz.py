@@ -18,8 +18,8 @@ from reliability_env import keylog_study, lines, write_lines
 
 from study.cli import main
 from study.errors import UserError
-from study.session.people import check_keylogs, dry_replay
-from study.session.protocol import load_protocol
+from study.session.enrolment import check_keylogs, dry_replay
+from study.session.protocol.load import load_protocol
 
 settings.register_profile("ci", max_examples=40, deadline=3000, derandomize=True, database=None,
                           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

@@ -13,8 +13,8 @@ from reliability_env import keylog_study, lines, one_sentence, write_lines
 from participants.keylog import KeyLogError, read_keylog
 from participants.replay import ReplayParticipant
 from study.cli import main
-from study.session.people import check_keylogs, dry_replay
-from study.session.protocol import load_protocol
+from study.session.enrolment import check_keylogs, dry_replay
+from study.session.protocol.load import load_protocol
 
 
 @pytest.fixture(scope="module")

@@ -20,15 +20,15 @@ from leapt.dataset_io import DatasetError, load_dataset, save_dataset
 from leapt.train import CheckpointError, read_checkpoint, save_checkpoint
 from study.cli import main
 from study.errors import UserError
-from study.evaluation.classifiers import (
+from study.instrument.classifiers import (
     FORMAT_VERSION,
     Classifier,
     SmallCNN,
     checkpoint_path,
     load_stored_classifier,
 )
-from study.models import shipped
-from study.models.export import check_export_targets
+from study.trained import shipped
+from study.trained.export import check_export_targets
 
 TASK = "fetch_tool"
 
@@ -407,7 +407,7 @@ def test_outputs_of_our_own_are_accepted(tmp_path):
     from study.commands.evaluate import check_outputs
     from study.commands.train import check_out
     from study.evaluation.run import FIELDS
-    from study.models.checks import write_checks
+    from study.trained.checks import write_checks
 
     out, img = tmp_path / "o", tmp_path / "img"
     _foreign(out / "results.csv", (",".join(FIELDS) + "\n").encode())

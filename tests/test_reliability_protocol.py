@@ -9,7 +9,7 @@ import pytest
 from reliability_env import one_sentence
 
 from study.cli import main
-from study.session.protocol import MAX_SEED, load_protocol
+from study.session.protocol.load import MAX_SEED, load_protocol
 
 SMOKE = (Path(__file__).resolve().parents[1] / "protocols" / "smoke.toml").read_text()
 PARTICIPANTS = "[[participants]]\nid = \"S01\""

@@ -24,7 +24,7 @@ from study.errors import UserError
 from study.recording.verify import verify_recording
 from study.session import folder
 from study.session.integrity import damage
-from study.session.protocol import load_protocol
+from study.session.protocol.load import load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "protocols" / "smoke.toml"

@@ -24,9 +24,9 @@ import study.tasks
 from leapt.config import ModelConfig, config_read
 from leapt.train import evaluate, read_checkpoint
 from study.cli import main
-from study.models import shipped
-from study.models.export import export_task
 from study.tasks import TASK_NAMES, make_task, model_config
+from study.trained import shipped
+from study.trained.export import export_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PILOT = ROOT / "models" / "pilot"
@@ -61,9 +61,9 @@ def _specs(task: str = TASK):
 
 def _code_model_config(monkeypatch, fn) -> None:
     """Pretend the code's model config changed: every loader that checks it reads `fn`."""
-    import study.models.store
+    import study.trained.store
 
-    for module in (study.tasks, shipped, study.models.store):
+    for module in (study.tasks, shipped, study.trained.store):
         monkeypatch.setattr(module, "model_config", fn)
 
 def test_export_writes_weights_only_files_and_full_sidecars(env):
@@ -105,7 +105,7 @@ def test_loaded_weights_are_the_trained_ones_rounded_to_bf16(env):
 
 
 def test_loaded_classifier_predicts_as_the_trained_one(env):
-    from study.evaluation.classifiers import Classifier, checkpoint_path, render_set
+    from study.instrument.classifiers import Classifier, checkpoint_path, render_set
 
     orig = Classifier.load(checkpoint_path(TASK, "world", env["ckpt"] / "classifiers"))
     clf = shipped.load_classifier(env["models"], TASK, "world")
@@ -260,7 +260,7 @@ def test_run_with_no_models_at_all_names_make_models(tmp_path, capsys):
 
 
 def test_a_raw_training_folder_is_accepted_and_checked_the_same_way(env, monkeypatch):
-    from study.models.store import load_classifier, load_task_models
+    from study.trained.store import load_classifier, load_task_models
 
     models = load_task_models(TASK, ["leapt_gru"], _specs(), env["ckpt"], preset="pilot")
     assert set(models.models) == {"leapt_gru"} and models.perspective is not None

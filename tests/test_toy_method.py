@@ -39,8 +39,8 @@ def registered(monkeypatch):
 def test_the_registry_line_is_all_that_names_colours_and_builds_it(registered):
     from study import names
     from study.evaluation import figures, run
-    from study.models import shipped
     from study.session import protocol, protocol_schema
+    from study.trained import shipped
 
     # every list of methods, wherever it was imported from and whenever, now holds it
     for listed in (config.METHODS, names.METHODS, protocol.METHODS, protocol_schema.METHODS, run.METHODS):
@@ -157,7 +157,7 @@ def test_wins_is_the_better_contender_below_every_baseline_as_the_registry_says(
 
 
 def test_the_reseed_rule_and_the_codebook_check_read_the_registry(registered, monkeypatch):
-    from study.models import training
+    from study.trained import training
 
     assert not training.has_codebook(NAME) and training.has_codebook("leapt_gru")
     assert not training.has_codebook("perspective")
@@ -181,8 +181,8 @@ def cli_registered():
 def toy_models(cli_registered, tmp_path_factory):
     """The toy method, Baseline-D and d_chi on the toy task, trained briefly by the real pipeline."""
     from study.collect import collect_dataset
-    from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
-    from study.models.training import train_task_models
+    from study.instrument.classifiers import TrainConfig, checkpoint_path, train_classifier
+    from study.trained.training import train_task_models
 
     root = tmp_path_factory.mktemp("toy_method")
     ckpt = root / "checkpoints"

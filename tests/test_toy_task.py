@@ -49,8 +49,8 @@ def registered():
 def toy_models(registered, tmp_path_factory):
     """The toy task's models trained briefly by the real pipeline (collect, train, classifiers)."""
     from study.collect import collect_dataset
-    from study.evaluation.classifiers import TrainConfig, checkpoint_path, train_classifier
-    from study.models.training import train_task_models
+    from study.instrument.classifiers import TrainConfig, checkpoint_path, train_classifier
+    from study.trained.training import train_task_models
 
     root = tmp_path_factory.mktemp("toy")
     ckpt = root / "checkpoints"

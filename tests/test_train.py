@@ -168,7 +168,7 @@ def test_reseed_rule_retrains_a_collapsed_leapt_codebook_and_records_every_attem
     from synthetic import make_dataset
 
     from leapt.dataset_io import save_dataset
-    from study.models import training
+    from study.trained import training
 
     ds = make_dataset(episodes=6, T=3, size=32, seed=0)
     ds.manifest["task"] = "fetch_tool"

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from study.evaluation.classifiers import (
+    from study.instrument.classifiers import (
         TARGET_ACCURACY,
         VIEWS,
         Classifier,

@@ -8,7 +8,7 @@ from pathlib import Path
 from study.errors import UserError
 from study.outputs import check_output_dir
 from study.registry import TASK_NAMES
-from study.session.protocol_checks import MAX_SEED
+from study.session.protocol.checks import MAX_SEED
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -46,7 +46,7 @@ def export(args: argparse.Namespace) -> int:
     """Export, then print the folder's size against the 40 MB limit (exit 1 above it)."""
     import torch
 
-    from study.models.export import export_task
+    from study.trained.export import export_task
 
     torch.set_num_threads(1)
     tasks = _tasks(args.task)
@@ -64,7 +64,7 @@ def export(args: argparse.Namespace) -> int:
 
 
 def _print_size(out: Path) -> int:
-    from study.models import shipped
+    from study.trained import shipped
 
     size = shipped.folder_bytes(out)
     limit = shipped.SIZE_LIMIT_BYTES
@@ -91,7 +91,7 @@ def verify(args: argparse.Namespace) -> int:
     """Load and check every shipped model; re-compute the held-out figures; print a table."""
     import torch
 
-    from study.models import shipped
+    from study.trained import shipped
 
     torch.set_num_threads(1)
     folder = Path(args.models)
@@ -111,8 +111,8 @@ def verify(args: argparse.Namespace) -> int:
 
 def _verify_task(folder: Path, task: str, problems: list[str]) -> None:
     """The rows of one task's models; what does not reproduce is added to `problems`."""
-    from study.models import shipped
     from study.tasks import make_task
+    from study.trained import shipped
 
     t = make_task(task)
     specs = t.modality_specs()
@@ -144,8 +144,8 @@ def _verify_task(folder: Path, task: str, problems: list[str]) -> None:
 
 def classifier_check(folder: Path, task: str, view: str, clf) -> tuple[float, float]:
     """(accuracy on the first renders of the classifier's held-out stream, the sidecar's accuracy)."""
-    from study.evaluation.classifiers import evaluate_accuracy, render_set
-    from study.models import shipped
+    from study.instrument.classifiers import evaluate_accuracy, render_set
+    from study.trained import shipped
 
     side = shipped.read_model(folder, task, shipped.classifier_name(view))[0]
     x, y = render_set(task, view, shipped.CLASSIFIER_CHECK_PER_CLASS, int(side["heldout"]["render_seed"]))

@@ -16,8 +16,8 @@ from participants.keylog import UNBOUND, KeyLogHeader, KeyLogWriter
 from study.errors import Stopped, UserError
 from study.outputs import check_output_file
 from study.registry import study_task_names
-from study.session.protocol_checks import MAX_SEED, id_problem
-from study.session.protocol_schema import MAX_EPISODES
+from study.session.protocol.checks import MAX_SEED, id_problem
+from study.session.protocol.schema import MAX_EPISODES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

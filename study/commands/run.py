@@ -54,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
     session's libraries imported. Ctrl-C before the session starts says that nothing was
     written; once it has started, `study.session.folder.clean_stop` says what was kept."""
     from study.errors import Stopped, UserError
-    from study.session.protocol_checks import MAX_SEED
-    from study.session.protocol_schema import check_schema
+    from study.session.protocol.checks import MAX_SEED
+    from study.session.protocol.schema import check_schema
 
     if not 1 <= args.jobs <= 256:
         raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> Path:
     """The rest of the protocol's check, the heavy imports and the session; returns its folder."""
     from study.errors import UserError
-    from study.session.protocol import load_protocol
+    from study.session.protocol.load import load_protocol
 
     protocol = load_protocol(args.protocol)  # the task-declared tables (imports MuJoCo)
     from study.recording.viewer import grpc_url, spawn_viewer, viewer_listening

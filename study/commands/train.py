@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from leapt.models import METHODS
-    from study.models.training import run_checks, train_task_models
+    from study.trained.training import run_checks, train_task_models
 
     if args.epochs is not None and args.epochs <= 0:
         raise UserError(f"--epochs must be positive, got {args.epochs}")

@@ -21,8 +21,8 @@ from study.evaluation.episode import INSTRUMENT, LIMIT, ClassifierLike, MethodLi
 from study.evaluation.figures import write_figures
 from study.evaluation.plans import block_size, episode_plan, whole_blocks
 from study.evaluation.targets import targets_markdown
-from study.models.store import check_folder, load_classifier, load_module, load_task_models
 from study.tasks import TASK_NAMES, make_task
+from study.trained.store import check_folder, load_classifier, load_module, load_task_models
 
 METHODS = names.METHODS
 TASKS = TASK_NAMES  # the project's tasks (the default of an evaluation)

@@ -7,11 +7,11 @@ worker or node is lost). Nothing needs a shared filesystem:
 - the driver puts the validated protocol and the bytes of the model files it needs into the object
   store once; the first worker on a machine writes the files to a private per-user cache folder
   there (`models_cache()`, one folder per study digest), and each worker process loads them once
-  and keeps them for the next participants it runs (study.session.models caches them per process);
+  and keeps them for the next participants it runs (study.session.loaded_models caches them per process);
 - a task gets only small arguments: the participant's index, its key logs (bytes) and the rows an
   interrupted earlier run already wrote for it, which the worker must reproduce exactly;
 - the worker runs the participant with the same code as the local pool
-  (`study.session.participant.run_guarded`) in a temporary folder and returns the rows, the `.done` marker
+  (`study.session.levels.run_guarded`) in a temporary folder and returns the rows, the `.done` marker
   and the bytes of the verified recording; the driver writes them into `--out` with the same
   atomic writes as the local pool (recording, then rows, then the marker).
 
@@ -37,9 +37,9 @@ from typing import Any
 
 from study import outputs
 from study.errors import UserError
-from study.session import participant
-from study.session.models import model_paths
-from study.session.protocol import Protocol
+from study.session import levels
+from study.session.loaded_models import model_paths
+from study.session.protocol.load import Protocol
 
 EXECUTORS = ("local", "ray")
 INSTALL_HINT = "pip install -e '.[cluster]'"
@@ -86,7 +86,7 @@ def is_loopback(address: str | None) -> bool:
 # ---- what the workers need ---------------------------------------------------------------------
 def model_files(checkpoints: Path, protocol: Protocol) -> dict[str, bytes]:
     """The bytes of every model file the protocol's participants load from `checkpoints`, keyed
-    by path relative to it (study.session.models.model_paths)."""
+    by path relative to it (study.session.loaded_models.model_paths)."""
 
     root = Path(checkpoints)
     rels = model_paths(protocol, root)
@@ -192,7 +192,7 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
             (out / "parts" / f"{spec.id}.csv").write_bytes(job.stored_part)
         if job.stored_trials is not None:
             (out / "parts" / f"{spec.id}.trials.csv").write_bytes(job.stored_trials)
-        summary = participant.run_guarded(participant.Job(str(protocol.path), str(out), job.index, str(models),
+        summary = levels.run_guarded(levels.Job(str(protocol.path), str(out), job.index, str(models),
                                                    job.seed, job.stream, job.bf16), protocol=protocol)
         rrd = out / f"{spec.id}.rrd"
         recording = rrd.read_bytes() if protocol.record != "none" else None
@@ -297,7 +297,7 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
 
 def run_on_ray(protocol: Protocol, out: Path, jobs: int, todo: list[Any], checkpoints: str,
                address: str | None, bar: Any) -> list[dict]:
-    """Run the participants of `todo` (the session's unfinished `study.session.participant.Job`s, chosen by
+    """Run the participants of `todo` (the session's unfinished `study.session.levels.Job`s, chosen by
     the parent) as Ray tasks; write each one's files as it finishes and count it on `bar`.
     Returns their summaries."""
     ray = import_ray(address)

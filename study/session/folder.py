@@ -26,8 +26,8 @@ from study.manifest import FILE as MANIFEST
 from study.manifest import ParticipantEntry, SessionManifest
 from study.names import display
 from study.session.integrity import check_parts, check_same_config, protocol_difference, refusal
-from study.session.models import check_models, model_file_checksums
-from study.session.protocol import Protocol, id_problem
+from study.session.loaded_models import check_models, model_file_checksums
+from study.session.protocol.load import Protocol, id_problem
 from study.session.query_policy import manifest_entries
 from study.tasks import study_task_names
 

@@ -25,8 +25,8 @@ from typing import Any
 from study import outputs
 from study.errors import UserError
 from study.manifest import SessionManifest
-from study.models.shipped import file_sha256
-from study.session.protocol import Protocol
+from study.session.protocol.load import Protocol
+from study.trained.shipped import file_sha256
 
 WAY_OUT = ("resuming would mix two configurations in one results.csv, so nothing was run; "
            "pass --fresh to start over or choose a new --out")

@@ -289,7 +289,7 @@ class TaskDesign:
     def __init__(self, protocol: Any, task: Any, lives: dict[str, Any], world_clf: Any,
                  ego_classifier: Callable[[], Any] | None = None) -> None:
         """`ego_classifier` gives the task's ego classifier, asked for only when a condition's
-        policy reads a method's visual perspective-taking (study.session.models caches it)."""
+        policy reads a method's visual perspective-taking (study.session.loaded_models caches it)."""
         self.protocol, self.task, self.lives, self.world_clf = protocol, task, lives, world_clf
         self.ego_classifier = ego_classifier
         self._policies: dict[str, RobotPolicy] = {}

@@ -2,7 +2,7 @@
 assemble the results and write the report.
 
 The levels of a session, each a small function (PsychoPy-style): the study here, then per
-participant, task, episode and step in `study.session.participant`; the output folder, manifest and
+participant, task, episode and step in `study.session.levels`; the output folder, manifest and
 models check in `study.session.folder`. Who still has to run is decided here, in the parent, before
 any worker starts; a rerun of a finished study starts none.
 """
@@ -20,6 +20,7 @@ from study import outputs
 from study.analysis.report import write_report
 from study.errors import UserError
 from study.results import DV
+from study.session.enrolment import check_keylogs, dry_replay
 from study.session.executors import run_on_ray
 from study.session.folder import (
     assemble_results,
@@ -29,9 +30,8 @@ from study.session.folder import (
     remove_unfinished,
 )
 from study.session.integrity import finished_participants
-from study.session.participant import Job, run_guarded, worker_init
-from study.session.people import check_keylogs, dry_replay
-from study.session.protocol import Protocol, load_protocol
+from study.session.levels import Job, run_guarded, worker_init
+from study.session.protocol.load import Protocol, load_protocol
 
 
 def run_study(protocol_path: str | Path | Protocol, out: str | Path | None = None, jobs: int = 1, fresh: bool = False,

@@ -298,13 +298,13 @@ class Task(ABC):
     #: the evaluation also scores per-stream belief accuracy (the False-Belief test's measure)
     belief_accuracy_measured: bool = False
 
-    #: training sizes of this task's evaluation classifiers (`study.evaluation.classifiers.TrainConfig`
+    #: training sizes of this task's evaluation classifiers (`study.instrument.classifiers.TrainConfig`
     #: fields over its defaults)
     classifier_settings: dict = {}
 
     @abstractmethod
     def labelled_view(self, view: str, k: int, rng: np.random.Generator) -> np.ndarray | None:
-        """One labelled example for the evaluation classifiers (`study.evaluation.classifiers`): a fresh
+        """One labelled example for the evaluation classifiers (`study.instrument.classifiers`): a fresh
         random state of class ``k`` and its "world" (task-complete) image, or for "ego" the view
         of an agent that can see the hidden thing; None when this draw does not show it."""
 

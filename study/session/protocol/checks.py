@@ -83,7 +83,7 @@ def number(c: Checker, key: str, v: Any) -> float:
 
 
 def unique_id(c, table: dict, where: str, seen: set[str], what: str) -> str:
-    """The `id` of `table`: a valid id (study.session.protocol.id_problem) not used before in `seen`."""
+    """The `id` of `table`: a valid id (study.session.protocol.load.id_problem) not used before in `seen`."""
     value = c.get(table, "id", where, str)
     if (problem := id_problem(value)) is not None:
         raise c.fail(f"{where}.id", problem.split("; ")[0], problem.split("; ")[1])

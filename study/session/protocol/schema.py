@@ -4,10 +4,10 @@ itself defines ([study], [[participants]], [[participant_groups]]), before any h
 `leapt-study run` calls :func:`check_schema` first, so a missing file, a syntax error or a bad
 value is refused in a fraction of a second, not after torch, SciPy and Rerun are imported. It
 imports nothing heavy at module level (`python -X importtime -c "import
-study.session.protocol_schema"`): the standard library, the model presets and the task names
+study.session.protocol.schema"`): the standard library, the model presets and the task names
 (`study.registry`, read without importing MuJoCo). The tables whose keys the tasks declare
 ([robot.<task>], [[robot.conditions]], [human_poses]) are checked next, with the task classes, by
-`study.session.protocol.load_protocol`, which starts with this check.
+`study.session.protocol.load.load_protocol`, which starts with this check.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from leapt.config import METHODS
 from leapt.presets import PRESETS
 from study.errors import UserError
 from study.registry import study_task_names
-from study.session.protocol_checks import MAX_SEED, Checker, id_problem
-from study.session.protocol_people import ParticipantSpec, participant_groups
-from study.session.protocol_people import participants as participant_tables
+from study.session.protocol.checks import MAX_SEED, Checker, id_problem
+from study.session.protocol.participant_table import ParticipantSpec, participant_groups
+from study.session.protocol.participant_table import participants as participant_tables
 
 MAX_EPISODES = 1000
 MAX_PARTICLES = 1024

@@ -35,10 +35,10 @@ from study.evaluation import metrics
 from study.recording.verify import verify_recording
 from study.recording.writer import SessionRecording, dialog_entry
 from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns, trial_columns
+from study.session.enrolment import make_participant
 from study.session.integrity import write_marker
-from study.session.models import classifier, task_models
-from study.session.people import make_participant
-from study.session.protocol import Protocol, load_protocol
+from study.session.loaded_models import classifier, task_models
+from study.session.protocol.load import Protocol, load_protocol
 from study.session.query_policy import TaskDesign
 from study.tasks import make_task
 from study.tasks.snapshot import scene_snapshot

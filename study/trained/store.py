@@ -1,6 +1,6 @@
 """The trained models a session, `evaluate` and the benches use: load them, never train them.
 
-By default they come from the shipped folder `models/pilot/` (see `study.models.shipped`). `--models
+By default they come from the shipped folder `models/pilot/` (see `study.trained.shipped`). `--models
 DIR` points at another set: another shipped-format folder, or a raw training folder such as
 `checkpoints/` (`<task>/<method>.pt`, `classifiers/<task>_<view>.pt`). A missing, altered or
 stale model is a :class:`study.errors.UserError` whose one sentence names the command that
@@ -17,9 +17,9 @@ from torch import nn
 from leapt.config import config_diff
 from leapt.train import CheckpointError, load_checkpoint
 from study.errors import UserError
-from study.evaluation.classifiers import load_stored_classifier
-from study.models import shipped
+from study.instrument.classifiers import load_stored_classifier
 from study.tasks import model_config
+from study.trained import shipped
 
 CHECKPOINTS = Path("checkpoints")  #: where `leapt-study train` writes (training checkpoints)
 DEFAULT_MODELS = shipped.DEFAULT_FOLDER  #: what run / evaluate / bench use unless told otherwise

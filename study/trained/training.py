@@ -12,10 +12,10 @@ from leapt.methods import PERSPECTIVE, method
 from leapt.train import CheckpointError, load_checkpoint, train
 from study.collect import collect_dataset
 from study.errors import UserError
-from study.evaluation.classifiers import Classifier, checkpoint_path
-from study.models import shipped
-from study.models.checks import check_perspective, check_world_model, format_table, write_checks
+from study.instrument.classifiers import Classifier, checkpoint_path
 from study.tasks import model_config, train_preset, train_seed
+from study.trained import shipped
+from study.trained.checks import check_perspective, check_world_model, format_table, write_checks
 
 
 def _bar(total: int, desc: str):
@@ -140,7 +140,7 @@ def _record_attempt(out: Path, method: str, seed: int, lost: list[str]) -> None:
 
 def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None,
                ds=None) -> list:
-    """The check table of `task`'s trained models (study.models.checks), printed, written to
+    """The check table of `task`'s trained models (study.trained.checks), printed, written to
     `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
     import sys
 

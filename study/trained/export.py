@@ -1,4 +1,4 @@
-"""The model export: finished training checkpoints into the shipped layout of `study.models.shipped`.
+"""The model export: finished training checkpoints into the shipped layout of `study.trained.shipped`.
 
 The exporter converts finished training checkpoints (`checkpoints/<task>/<method>.pt`,
 `checkpoints/classifiers/<task>_<view>.pt`) into that layout: `leapt-study models export`.
@@ -20,9 +20,10 @@ from leapt.dataset_io import Dataset, DatasetError, load_dataset, save_dataset
 from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
 from leapt.train import CheckpointError, build_module, code_version, read_checkpoint
-from study.evaluation.classifiers import SmallCNN, load_stored_classifier
-from study.evaluation.classifiers import checkpoint_path as clf_path
-from study.models.shipped import (
+from study.instrument.classifiers import SmallCNN, load_stored_classifier
+from study.instrument.classifiers import checkpoint_path as clf_path
+from study.outputs import check_output_dir
+from study.trained.shipped import (
     BF16_RTOL,
     CLASSIFIER_VIEWS,
     FORMAT,
@@ -39,7 +40,6 @@ from study.models.shipped import (
     world_figures,
     write_model,
 )
-from study.outputs import check_output_dir
 
 
 def _training_dataset(data: Path, task: str, checksum: str, source: Path):

@@ -20,7 +20,7 @@ Staleness: a model is stale, and refused with a sentence naming `make models`, w
 model config (`study.tasks.model_config`), the task's modalities, the parameter layout the code
 builds (``architecture``) or ``leapt.__version__`` differ from what the sidecar records.
 
-The exporter (`study.models.export`) converts finished training checkpoints into this layout:
+The exporter (`study.trained.export`) converts finished training checkpoints into this layout:
 `leapt-study models export`.
 """
 
@@ -44,7 +44,7 @@ from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
 from leapt.train import build_module, content_checksum, evaluate
 from study.errors import UserError
-from study.evaluation.classifiers import Classifier, SmallCNN
+from study.instrument.classifiers import Classifier, SmallCNN
 from study.tasks import model_config, task_class
 
 FORMAT = "leapt-shipped/1"
@@ -268,7 +268,7 @@ def load_world(folder: Path, task: str, name: str, specs: list | None = None,
 
 
 def load_classifier(folder: Path, task: str, view: str):
-    """A shipped evaluation classifier (`study.evaluation.classifiers.Classifier`), after every check."""
+    """A shipped evaluation classifier (`study.instrument.classifiers.Classifier`), after every check."""
 
     name = classifier_name(view)
     sidecar, tensors = read_model(folder, task, name)

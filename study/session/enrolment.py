@@ -11,7 +11,7 @@ from participants.replay import ReplayParticipant
 from participants.scripted import ScriptedParams, ScriptedParticipant
 from study.errors import UserError
 from study.session.dialogue import dialogue_steps
-from study.session.protocol import ParticipantSpec, Protocol
+from study.session.protocol.load import ParticipantSpec, Protocol
 from study.tasks import make_policy, make_task
 
 

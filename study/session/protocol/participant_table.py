@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from study.session.protocol_checks import (
+from study.session.protocol.checks import (
     ID_RULE,
     MAX_SEED,
     PARAM_RANGES,

@@ -13,11 +13,11 @@ from typing import Any
 
 from study import names
 from study.session.dialogue import session_episode_seed
-from study.session.protocol_checks import MAX_SEED, Checker, id_problem
-from study.session.protocol_people import ParticipantSpec
-from study.session.protocol_robot import Condition, human_poses, robot_tables
-from study.session.protocol_robot import conditions as design_conditions
-from study.session.protocol_schema import MAX_EPISODES, MAX_PARTICLES, RECORD_MODES, check_schema
+from study.session.protocol.checks import MAX_SEED, Checker, id_problem
+from study.session.protocol.participant_table import ParticipantSpec
+from study.session.protocol.robot_table import Condition, human_poses, robot_tables
+from study.session.protocol.robot_table import conditions as design_conditions
+from study.session.protocol.schema import MAX_EPISODES, MAX_PARTICLES, RECORD_MODES, check_schema
 
 METHODS = names.METHODS
 __all__ = ["MAX_EPISODES", "MAX_PARTICLES", "MAX_SEED", "METHODS", "RECORD_MODES", "EpisodePlan", "Protocol",
@@ -119,7 +119,7 @@ class Protocol:
 
 
 def load_protocol(path: str | Path) -> Protocol:
-    """Read and validate a protocol file: the schema (`study.session.protocol_schema`, which
+    """Read and validate a protocol file: the schema (`study.session.protocol.schema`, which
     imports nothing heavy), then the tables the tasks declare, with the task classes."""
     schema = check_schema(path)
     path, raw, st = schema.path, schema.raw, schema.study

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from study import names
-from study.session.protocol_checks import Checker, unique_id
+from study.session.protocol.checks import Checker, unique_id
 from study.session.query_policy import POLICIES
 from study.tasks import study_task_names, task_class
 

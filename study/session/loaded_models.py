@@ -12,11 +12,11 @@ from contextlib import closing
 from pathlib import Path
 from typing import Any
 
-from study.models import shipped
-from study.models.store import TaskModels, load_classifier, load_task_models
-from study.session.protocol import Protocol
+from study.session.protocol.load import Protocol
 from study.session.query_policy import needs_ego_classifier
 from study.tasks import make_task
+from study.trained import shipped
+from study.trained.store import TaskModels, load_classifier, load_task_models
 
 _MODELS: dict[tuple, TaskModels] = {}
 _CLASSIFIERS: dict[tuple, Any] = {}
@@ -66,7 +66,7 @@ def check_models(protocol: Protocol, models: Path) -> dict:
 
 def model_paths(protocol: Protocol, models: Path) -> list[str]:
     """Every model file a session of `protocol` reads from `models`, relative to it (shipped
-    layout or a raw training folder, as study.models.store reads them): what session.json
+    layout or a raw training folder, as study.trained.store reads them): what session.json
     checksums and what a Ray worker is sent."""
     names = [*protocol.methods, "perspective"]
     views = ("world", "ego") if needs_ego_classifier(protocol) else ("world",)
