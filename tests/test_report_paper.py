@@ -8,6 +8,7 @@ import html
 import io
 import re
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -21,17 +22,17 @@ from study import names, results
 from study.analysis import apa
 from study.analysis.bootstrap import bootstrap_ci
 from study.analysis.report import (
-    POLICY_NAMES,
-    _readable,
     analyze_task,
     build_blocks,
     dv_table,
     write_report,
 )
 from study.analysis.report_figures import box_plot, choose_scale, curve_plot, step_curves
-from study.analysis.report_policy import POLICY_MEASURES
-from study.analysis.report_render import Block
+from study.analysis.report_load import load_results, load_session
+from study.analysis.report_policy import MEASURE_NAMES, POLICY_MEASURES, query_policy_blocks
 from study.errors import UserError
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -195,13 +196,19 @@ def test_no_snake_case_names_in_the_prose(built):
 
 
 def test_query_policy_text_uses_display_names():
-    """The query-policy section's measure names, as the report shows them."""
-    blocks = _readable([Block("para", "Fetch-Tool, useless_queries: F(2, 4) = 1.00 (bonf-adjusted)"),
-                        Block("table", headers=["Condition", "Human pose", "steps_to_act"],
-                              rows=[["ig_leapt_t within 10 % of ig_bayes: correct_action", "leapt_gru"]])])
-    assert blocks[0].text == "Fetch-Tool, useless queries: F(2, 4) = 1.00 (Bonferroni-adjusted)"
-    assert blocks[1].headers[2] == POLICY_NAMES["steps_to_act"]
-    assert blocks[1].rows[0] == ["ig_leapt_t within 10 % of ig_bayes: correct final action", "LEAPT-GRU"]
+    """The query-policy section of the committed active-robot study, as the report shows it:
+    every measure, method, policy and p adjustment by its display name, none by its code name."""
+    folder = ROOT / "results" / "active"
+    session = load_session(folder)
+    blocks = query_policy_blocks(load_results(folder, session), session, session.methods, "results.csv")
+    texts = [t for b in blocks for t in (b.text, b.caption, *(b.headers or []), *(c for r in b.rows or [] for c in r))
+             if t]
+    code = [*names.METHODS, *MEASURE_NAMES, "information_gain", "bonf", "bayes"]
+    assert [(c, t) for t in texts for c in code if re.search(rf"\b{c}\b", t)] == []
+    shown = " ".join(texts)
+    for name in (*MEASURE_NAMES.values(), "information gain (Bayes)", "Bonferroni-adjusted",
+                 *(f"information gain ({names.display(m)})" for m in session.methods if m in shown)):
+        assert name in shown, name
 
 
 def test_blocks_of_a_report_have_numbers(tmp_path):

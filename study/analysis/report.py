@@ -13,7 +13,6 @@ tables name methods, measures and tasks by their display names (`study.names.dis
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pandas as pd
@@ -25,7 +24,7 @@ from study.analysis.mixed import MixedFit
 from study.analysis.report_figures import MARKER, FigureFiles, box_figure, curve_figure
 from study.analysis.report_load import load_results, load_session, load_trials, recording_problems
 from study.analysis.report_mixed import fit_task, methods_blocks, mixed_blocks, omnibus_line
-from study.analysis.report_policy import POLICY_MEASURES, query_policy_blocks
+from study.analysis.report_policy import query_policy_blocks
 from study.analysis.report_render import (
     Block,
     number_blocks,
@@ -42,9 +41,6 @@ from study.outputs import atomic_write, check_output_dir
 METHODS, display = names.METHODS, names.display
 TITLE = "LEAPT human study report"
 PADJUST_NAMES = apa.PADJUST_NAMES
-#: the robot's per-episode measures (study.analysis.report_policy) by name, for the prose
-POLICY_NAMES = {**{m: text.split(" (")[0] for m, text in POLICY_MEASURES},
-                "final_robot_belief_kl": "final robot-belief KL"}
 
 
 # --------------------------------------------------------------------------- analysis
@@ -269,7 +265,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
         else:
             blocks += _task_blocks(df, res, mixed[task], task, methods, session.dv)
         blocks += answers.answer_blocks(df, trials, task, methods, session.dv)
-    blocks += _readable(_policy_captions(query_policy_blocks(df, session, methods, source, padjust)))
+    blocks += _policy_captions(query_policy_blocks(df, session, methods, source, padjust))
     return f"{TITLE}: {session.study}", number_blocks(blocks)
 
 
@@ -286,25 +282,6 @@ def _policy_captions(blocks: list[Block]) -> list[Block]:
             if what is None and (b.headers or [])[:2] == ["Condition", "Human pose"]:
                 what = "mean per-episode measures by policy condition and human pose"
             b.caption = f"{heading}: {what}" if what else heading
-    return blocks
-
-
-def readable(text: str) -> str:
-    """`text` with display names for the measure, method and p-adjustment names of the results
-    that the query-policy section uses (study.analysis.report_policy writes the raw names)."""
-    terms = {**POLICY_NAMES, **{m: display(m) for m in METHODS}, **PADJUST_NAMES,
-             "information_gain": "information gain", "bayes": "Bayes"}  # the policies' labels
-    pattern = re.compile(r"\b(" + "|".join(map(re.escape, sorted(terms, key=len, reverse=True))) + r")\b")
-    return pattern.sub(lambda m: terms[m.group(1)], text)
-
-
-def _readable(blocks: list[Block]) -> list[Block]:
-    """The query-policy section with display names (`readable`)."""
-    fix = readable
-    for b in blocks:
-        b.text, b.caption = fix(b.text), fix(b.caption)
-        b.headers = None if b.headers is None else [fix(h) for h in b.headers]
-        b.rows = None if b.rows is None else [[fix(c) for c in r] for r in b.rows]
     return blocks
 
 

@@ -25,7 +25,23 @@ POLICY_MEASURES = (("useless_queries", "useless queries (answered nothing / cann
                    ("queries_asked", "queries asked"),
                    ("correct_action", "correct final action (share)"),
                    ("steps_to_act", "steps until the robot acts on one hypothesis (T if never)"))
+#: the measures by name, as the prose and the tables show them
+MEASURE_NAMES = {**{m: text.split(" (")[0] for m, text in POLICY_MEASURES},
+                 "final_robot_belief_kl": "final robot-belief KL"}
+POLICY_DISPLAY = {"scripted": "scripted", "information_gain": "information gain"}  #: the policies by name
 TARGET_TOLERANCE = 0.10  # the model-driven policy's target: within 10 % of the Bayes-driven one
+
+
+def condition_label(condition: dict) -> str:
+    """A policy condition as the report names it, from its options: "scripted" or "information
+    gain (<belief>)" with the belief's display name ("Bayes" or the method's)."""
+    opts = next(iter(condition.get("options", {}).values()), {})
+    policy = opts.get("policy", "scripted")
+    text = POLICY_DISPLAY.get(policy, policy)
+    if policy != "information_gain":
+        return text
+    belief = opts.get("belief", "bayes")
+    return f"{text} ({'Bayes' if belief == 'bayes' else display(belief)})"
 
 
 def condition_roles(session: SessionManifest) -> dict[str, str]:
@@ -95,7 +111,7 @@ def policy_target_rows(df: pd.DataFrame, task: str, conditions: list[str], resul
             mm, mb = float(wide[m].mean()), float(wide[b].mean())
             gap = mm - mb
             rel = abs(gap) / abs(mb) if abs(mb) > 1e-12 else (0.0 if abs(gap) < 1e-12 else math.inf)
-            rows.append([f"{m} within 10 % of {b}: {measure}",
+            rows.append([f"{m} within 10 % of {b}: {MEASURE_NAMES[measure]}",
                          f"{apa.num(mm, 3)} vs {apa.num(mb, 3)} (gap {apa.num(gap, 3)}, "
                          f"{'∞' if math.isinf(rel) else f'{100 * rel:.0f} %'})",
                          "met" if rel <= TARGET_TOLERANCE else "missed"])
@@ -111,13 +127,13 @@ def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: lis
     if not session.query_design or "condition" not in df.columns:
         return []
     conditions = [c["id"] for c in session.design["conditions"]]
-    labels = {c["id"]: c.get("label", c["id"]) for c in session.design["conditions"]}
+    labels = {c["id"]: condition_label(c) for c in session.design["conditions"]}
     blocks = [Block("heading", "Query policies"),
               Block("para", "Robot query policy as a within-subject factor: "
                     + ", ".join(f"{c} = {labels[c]}" for c in conditions)
                     + ". Per-episode measures, averaged per participant over episodes (and human poses); "
                     "one-way repeated-measures ANOVA over the policy conditions with the same machinery as "
-                    f"above ({padjust}-adjusted paired post-hocs). Formula: docs/MODELS.md, \"Query policies\".")]
+                    f"above ({apa.PADJUST_NAMES.get(padjust, padjust)}-adjusted paired post-hocs). Formula: docs/MODELS.md, \"Query policies\".")]
     if len(conditions) < 2:
         return blocks + [Block("para", "Only one policy condition: nothing to compare.")]
     roles = condition_roles(session)
@@ -151,7 +167,7 @@ def _pose_table(sub: pd.DataFrame, conditions: list[str]) -> Block:
     """The mean of each per-episode measure per policy condition x human pose (one task)."""
     cell = sub.pivot_table(index=["condition", "human_pose"], columns="measure", values="value", aggfunc="mean")
     shown = [m for m, _ in POLICY_MEASURES if m in cell.columns]
-    return Block("table", headers=["Condition", "Human pose", *shown],
+    return Block("table", headers=["Condition", "Human pose", *(MEASURE_NAMES[m] for m in shown)],
                  rows=[[c, str(pose), *(apa.num(float(cell.loc[(c, pose), m]), 2) for m in shown)]
                        for c in conditions for pose in sorted(set(sub["human_pose"].astype(str)))
                        if (c, pose) in cell.index])
@@ -173,7 +189,7 @@ def _policy_measure_blocks(df: pd.DataFrame, task: str, conditions: list[str], l
             continue
         results[measure] = res
         blocks += [Block("table", headers=apa.DESCRIPTIVE_HEADERS, rows=apa.descriptive_rows(res, labels)),
-                   Block("para", f"{title}, {measure}: {apa.omnibus_line(res)}."),
+                   Block("para", f"{title}, {MEASURE_NAMES[measure]}: {apa.omnibus_line(res)}."),
                    Block("table", headers=apa.POSTHOC_HEADERS, rows=apa.posthoc_rows(res, labels))]
     return blocks, results
 

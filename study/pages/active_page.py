@@ -7,7 +7,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from study.analysis import apa
-from study.analysis.report import readable
 from study.analysis.report_load import ROBOT_METHOD, load_results, load_session
 from study.analysis.report_policy import (
     POLICY_MEASURES,
@@ -53,7 +52,7 @@ def _verdicts(df, session: SessionManifest, source: str) -> list[str]:
             except UserError:
                 continue
         for target, measured, verdict in policy_target_rows(df, task, conditions, results, roles):
-            body.append([display(task), readable(target), measured, f"**{verdict}**"])
+            body.append([display(task), target, measured, f"**{verdict}**"])
     return md_table(["task", "target", "measured", "verdict"], body)
 
 
@@ -111,10 +110,9 @@ def _blocks_markdown(blocks: list[Block]) -> list[str]:
     out: list[str] = []
     for b in blocks:
         if b.kind == "heading":
-            out += ["#" * b.level + " " + readable(b.text), ""]
+            out += ["#" * b.level + " " + b.text, ""]
         elif b.kind == "para":
-            out += [readable(b.text), ""]
+            out += [b.text, ""]
         elif b.kind == "table":
-            out += [apa.markdown_table([readable(h) for h in b.headers or []],
-                                       [[readable(c) for c in r] for r in b.rows or []]), ""]
+            out += [apa.markdown_table(list(b.headers or []), [list(r) for r in b.rows or []]), ""]
     return out
