@@ -34,8 +34,10 @@ $(TEST_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/leapt-study run protocols/pilot.toml --models $(MODELS)
 
+# two workers (the machine's two cores), one test file per worker at a time: a file's module fixtures stay shared
+TEST_WORKERS ?= 2
 test: $(TEST_STAMP)
-	$(VENV)/bin/pytest -rs
+	$(VENV)/bin/pytest -rs -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .

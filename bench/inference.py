@@ -1,6 +1,11 @@
 """Latency of one live step for all four methods together, N particles (SPEC §8: <= 50 ms at N=32).
 
-    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--models models/pilot] [--paired]
+    .venv/bin/python bench/inference.py [--task fetch_tool] [--n 32] [--models models/pilot] [--all | --paired]
+
+By default it prints the main table within about a minute: the robot's belief alone, the step with
+perspective-taking in fp32, and the whole session step beside its baseline ("session, before").
+``--all`` adds the long variants (the bf16 rows, which are emulated and slow on a CPU without native
+bf16, and their baselines).
 
 Measures, per step and summed over the four methods: (a) ``observe`` (the robot's belief
 particles), (b) ``observe`` with belief perspective-taking (human streams: decode y-hat, d_chi,
@@ -161,6 +166,7 @@ def load(task: str, method: str, models: Path, specs):
 
 MODES = ("observe", "observe+PT", "observe+PT bf16", "PT bf16, re-cast", "PT bf16, D x N", "PT bf16, copies",
          "session", "session, before")
+MAIN_MODES = ("observe", "observe+PT", "session", "session, before")  #: the default table (about a minute)
 PATCHES = {"PT bf16, copies": _copying_conversions, "session, before": _before_session_changes,
            "PT bf16, re-cast": _recasting_weights}
 
@@ -235,16 +241,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="fetch_tool")
     ap.add_argument("--n", type=int, default=32)
-    ap.add_argument("--episodes", type=int, default=6)
+    ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--rounds", type=int, default=1,
                     help="repeat the modes this many times, interleaved (shared-machine drift hits every mode alike)")
-    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES), help="which rows to time (default all)")
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MAIN_MODES),
+                    help=f"which rows to time (default: {', '.join(MAIN_MODES)})")
+    ap.add_argument("--all", action="store_true", help="every row, the long bf16 variants included (minutes)")
     ap.add_argument("--models", "--ckpt", dest="models", default="models/pilot",
                     help="models folder: shipped (default models/pilot) or a raw checkpoints/ folder")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the CPU has 2 cores, shared)")
     ap.add_argument("--paired", action="store_true",
                     help="only the paired ratio of the bf16 weight copies against re-casting, step by step")
     args = ap.parse_args()
+    if args.all:
+        args.modes = list(MODES)
     torch.set_num_threads(args.threads)
     ds, src = dataset(args.task, args.episodes)
     args.episodes = min(args.episodes, ds.episodes)  # a collected data/ may hold fewer

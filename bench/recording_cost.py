@@ -145,18 +145,18 @@ def demo_session(path: Path, episodes: int = 1, particles: int = 32, seed: int =
 def pilot_participant_bytes(folder: Path) -> tuple[int, int, int]:
     """Run P01 of the pilot protocol live (shipped models) with every step written in both layouts;
     (bytes now, bytes before, steps)."""
-    from study.session import participant
+    from study.session import levels
     from study.session.runner import run_study
 
     protocol = folder / "pilot_p01.toml"
     text = PILOT.read_text(encoding="utf-8")
     first, *rest = re.split(r"(?m)^\[\[participants\]\]", text)
     protocol.write_text(first + "[[participants]]" + rest[0], encoding="utf-8")
-    real, participant.SessionRecording = participant.SessionRecording, TeeRecording
+    real, levels.SessionRecording = levels.SessionRecording, TeeRecording
     try:
         out = run_study(protocol, folder / "study", jobs=1, fresh=True, report=False)
     finally:
-        participant.SessionRecording = real
+        levels.SessionRecording = real
     entities = read_entities(out / "P01.rrd")
     steps = sum(len(entities.get(f"/{t}/truth/robot_belief", ())) for t in TASKS)
     return (out / "P01.rrd").stat().st_size, (out / "P01.legacy.rrd").stat().st_size, steps

@@ -74,5 +74,39 @@ class Participant(ABC):
     def answer(self, prompt: QueryPrompt) -> Response:
         """Answer the robot's query."""
 
+    def robot_did(self, action: str, done: bool) -> None:  # noqa: B027 - optional hook
+        """Told the robot's action at each step, once the world has stepped (``done``: the episode
+        ended with it); a live participant says what the robot did. Default: nothing."""
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release files or terminals; default does nothing."""
+
+
+#: verbs a robot action may start with (``push_down``: "pushes down"); an action whose first word
+#: is not one but whose last word is a direction moves something (``table_left``)
+VERBS = ("fetch", "push", "pull", "move", "swap", "switch", "assemble", "pick", "place", "put",
+         "turn", "lift", "lower", "open", "close", "give", "take", "point", "hand", "grasp", "drop")
+DIRECTIONS = ("left", "right", "up", "down", "front", "behind", "forward", "back")
+
+
+def _third_person(verb: str) -> str:
+    return verb + ("es" if verb.endswith(("s", "sh", "ch", "x", "z")) else "s")
+
+
+def describe_action(action: str) -> str:
+    """A robot action in words, for a person: ``fetch:brown_cabinet`` -> "The robot fetches the
+    brown cabinet.", ``table_left`` -> "The robot moves the table left.", ``idle`` -> "The robot
+    waits." Read from the action's symbol alone (no task is named here)."""
+    if action in ("idle", "none", ""):
+        return "The robot waits."
+    verb, _, thing = action.partition(":")
+    if thing:
+        return f"The robot {_third_person(verb.replace('_', ' '))} the {thing.replace('_', ' ')}."
+    words = action.split("_")
+    if words[0] in VERBS:
+        rest = " ".join(words[1:])
+        obj = f" {rest}" if not rest or rest in DIRECTIONS else f" the {rest}"
+        return f"The robot {_third_person(words[0])}{obj.rstrip()}."
+    if len(words) > 1 and words[-1] in DIRECTIONS:
+        return f"The robot moves the {' '.join(words[:-1])} {words[-1]}."
+    return f"The robot's action: {' '.join(words)}."

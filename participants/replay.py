@@ -104,3 +104,26 @@ class ReplayParticipant(Participant):
                                                      f"asked for, from episode {e.episode} step "
                                                      f"{e.step} (the session has diverged from "
                                                      "the recording)")
+
+
+class ResumedAnswers:
+    """The answers a resumed key log already holds (``KeyLogWriter.resumed``), given back in order
+    before a live participant asks anything: a restarted session replays them to the first step
+    they do not answer, where the person takes over. Each step is answered once, by the log or
+    live, never both."""
+
+    def __init__(self, log: KeyLog | None) -> None:
+        self._replay = ReplayParticipant(log) if log is not None and log.answers else None
+
+    @property
+    def pending(self) -> bool:
+        """Whether recorded answers remain to be given back."""
+        return self._replay is not None and bool(self._replay.remaining())
+
+    def answer(self, prompt: QueryPrompt) -> Response | None:
+        """The recorded answer to ``prompt`` while any remain (a log that diverges from the session
+        raises :class:`KeyLogError`); None once the live part begins."""
+        if not self.pending:
+            return None
+        assert self._replay is not None
+        return self._replay.answer(prompt)

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from leapt.dataset_io import Dataset, save_dataset
 from leapt.train import code_version
-from study.tasks import make_task, train_preset
+from study.tasks import Task, make_task, train_preset
 
 
 def default_episodes(task_name: str) -> int:
@@ -23,7 +23,7 @@ def default_episodes(task_name: str) -> int:
     Fetch-Tool training episodes held 5 white tables)."""
     return train_preset(task_name, "pilot").episodes
 
-#: Training seeds are drawn from this stream; evaluation episodes use `SeedSequence([seed, 1000 + task, e])`.
+#: Training seeds are drawn from this stream; evaluation episodes use `SeedSequence([seed, 1000 + Task.seed_key, e])`.
 COLLECT_STREAM = 0
 
 
@@ -32,7 +32,7 @@ def training_episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
-def episode_start(task, seed: int, episode: int) -> tuple[np.random.Generator, object, int]:
+def episode_start(task: Task, seed: int, episode: int) -> tuple[np.random.Generator, object, int]:
     """The random stream, collection plan and reset seed of training episode ``episode``."""
     rng = np.random.default_rng(training_episode_seed(seed, episode))
     plan = task.collection_plan(rng, episode)

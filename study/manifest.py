@@ -88,8 +88,8 @@ class SessionManifest:
         for i, p in enumerate(raw["participants"]):
             where = f"participants[{i}]."
             _check_types(p, PARTICIPANT_REQUIRED, path, where)
-            if p["kind"] not in ("scripted", "replay"):
-                raise _field_error(path, where, "kind", "'scripted' or 'replay'")
+            if p["kind"] not in ("scripted", "replay", "web"):
+                raise _field_error(path, where, "kind", "'scripted', 'replay' or 'web'")
             if sorted(p["task_order"]) != sorted(raw["tasks"]):
                 raise _field_error(path, where, "task_order", "an ordering of 'tasks'")
             people.append(ParticipantEntry(**{f.name: p.get(f.name) for f in fields(ParticipantEntry)}))

@@ -7,6 +7,10 @@ names, so they read them here: from the registry's source and, for whether a tas
 the `study_task = True` line of its class. Once `study.tasks` is imported (a test may register more
 tasks at run time) the live registry answers instead. `tests/test_cli_startup.py` holds the two in
 agreement.
+
+The parsers read the names when they parse, not when a module is imported: :data:`TASKS` and
+:data:`TASKS_OR_ALL` are live views (argparse `choices`, `--help` and shell completion iterate them),
+so a command takes a task registered after its module was imported.
 """
 
 from __future__ import annotations
@@ -14,6 +18,9 @@ from __future__ import annotations
 import ast
 import sys
 from pathlib import Path
+
+from leapt.methods import Names
+from study.errors import UserError
 
 TASKS_DIR = Path(__file__).resolve().parent / "tasks"
 
@@ -51,6 +58,23 @@ def task_names() -> tuple[str, ...]:
     """Every registered task, in registry order (with those a test registered at run time)."""
     live = _live()
     return live.task_names() if live else TASK_NAMES
+
+
+#: every registered task, read at each use (a parser's `choices`: checked and listed at parse time)
+TASKS = Names(task_names)
+#: the same and "all" (the choices of a `--task` that takes every task at once)
+TASKS_OR_ALL = Names(lambda: (*task_names(), "all"))
+
+
+def task_choice(value: str, option: str = "--task") -> tuple[str, ...]:
+    """The tasks `--task value` names (every registered task for "all"); an unknown one is a
+    `study.errors.UserError` that lists the tasks. For commands whose refusal is their own sentence
+    (exit code 2 from `main`) rather than argparse's."""
+    if value == "all":
+        return task_names()
+    if value not in task_names():
+        raise UserError(f"{option} {value!r} is not a task; use one of {', '.join(task_names())} or all")
+    return (value,)
 
 
 def declares_study_task(entry: str) -> bool | None:

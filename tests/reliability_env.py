@@ -1,11 +1,12 @@
 """Helpers of the reliability tests: a study bound to freshly recorded key logs (no models needed),
-and the one-sentence checks every refusal must pass."""
+and the one-sentence checks every refusal must pass (leaving every file as it was)."""
 
 from __future__ import annotations
 
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 from participants.base import Participant, QueryPrompt, Response
 from participants.keylog import KeyEvent, KeyLogHeader, KeyLogWriter
@@ -88,4 +89,21 @@ def one_sentence(err: str, *names: str) -> str:
     assert ": error: " in msg, msg
     for n in names:
         assert n in msg, (n, msg)
+    return msg
+
+
+def snapshot(root: Path) -> dict[Path, bytes]:
+    """Every file under `root`, with its bytes."""
+    return {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def refused(root: Path, argv: list[str], capsys: Any, *names: str) -> str:
+    """Runs `leapt-study argv`: it exits 2 with :func:`one_sentence` naming all of `names` and
+    changes no file under `root`; returns the sentence."""
+    from study.cli import main
+
+    before = snapshot(root)
+    assert main(argv) == 2
+    msg = one_sentence(capsys.readouterr().err, *names)
+    assert snapshot(root) == before, "a refused command changed files"
     return msg

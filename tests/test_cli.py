@@ -14,7 +14,8 @@ import pytest
 import study
 from leapt.version import code_version
 from study import cli
-from study.cli import command_names, main
+from study.cli import build_parser, command_names, main
+from study.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "scipy", "rerun", "mujoco", "pandas", "statsmodels", "matplotlib", "cv2")
@@ -143,3 +144,18 @@ def test_run_names_the_report_once(tmp_path, monkeypatch, capsys):
     assert main(["run", str(ROOT / "protocols" / "smoke.toml"), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert out.count("report:") == 1 and f"recordings: {tmp_path}/" in out and "leapt-study view" in out
+
+
+def test_record_keeps_its_key_log_under_recordings_by_default(tmp_path, monkeypatch):
+    """`record --web ...` without --out: the key log goes to recordings/<participant>_<task>.jsonl
+    (results and view beside it), and an existing one is never overwritten without --force."""
+    from study.commands.record import check_args
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "recordings").mkdir()
+    args = build_parser().parse_args(["record", "--web", "--task", "fetch_tool", "--participant", "P20"])
+    log, rows, view = check_args(args)
+    assert log == Path("recordings") / "P20_fetch_tool.jsonl" and rows.parent == view.parent == log.parent
+    log.write_text("{}\n")
+    with pytest.raises(UserError, match="exists"):
+        check_args(build_parser().parse_args(["record", "--task", "fetch_tool", "--participant", "P20"]))

@@ -23,8 +23,8 @@ from study.tasks import make_policy, make_task
 
 ROOT = Path(__file__).resolve().parents[1]
 PROMPT_RE = re.compile(r"\[episode (\d+) step (\d+)\] Robot asks \((\w+)\)[^\n]*\n"
-                       r"(?:[^\n]*your view[^\n]*\n)?([^\n]*)\nkey> ")
-REFUSED_RE = re.compile(r"'(.)' is not an answer here\. Press one of:\r?\n([^\n]*)\nkey> ")
+                       r"(?:[^\n]*your view[^\n]*\n)?((?:  \[[^\n]*\n)+)key> ")  # the key map: rows
+REFUSED_RE = re.compile(r"'(.)' is not an answer here\. Press one of:\r?\n((?:  \[[^\n]*\n)+)key> ")
 KEY_RE = re.compile(r"\[(\S)\] ([^\[\r\n]+?)\s*(?=\[|$)")
 
 OPTIONS = (AnswerOption("nothing", "nothing", "n"), AnswerOption("colour:brown", "brown", "b"),
@@ -152,7 +152,11 @@ def test_line_input_fallback_view_png_and_hook(tmp_path):
     p.close()
     assert seen == [pr]
     img = cv2.imread(str(tmp_path / "view.png"))
-    assert img.shape == (256, 256, 3) and tuple(img[0, 0]) == (0, 0, 200)  # BGR on disk
+    # the 64-px view enlarged to 320 px (BGR on disk), a white caption band beneath with black text
+    assert img.shape[1] == 320 and img.shape[0] > 320 + 40
+    assert (img[:320] == (0, 0, 200)).all()
+    band = img[320:]
+    assert (band == 255).all(-1).mean() > 0.5 and (band < 80).all(-1).sum() > 100
     assert "'zz' is not an answer here" in out.getvalue()
     assert [e.key for e in read_keylog(tmp_path / "k.jsonl").events] == ["zz", "w"]
 
@@ -174,3 +178,52 @@ def test_record_refuses_bad_input(tmp_path, capsys):
     assert cli_main(["record", "--task", "fetch_tool", "--participant", "P1", "--protocol",
                      str(tmp_path / "none.toml"), "--out", str(tmp_path / "c.jsonl")]) == 2
     assert "cannot read protocol" in capsys.readouterr().err
+
+
+def test_eight_answers_in_rows_and_what_the_robot_did_is_said(tmp_path):
+    task = make_task("table_assembly")
+    task.reset(seed=1)
+    prompt = task.prompt("where")
+    task.close()
+    out = io.StringIO()
+    p = KeyboardParticipant("P1", reader=KeyReader(io.StringIO("a\n")), out=out)
+    assert p.answer(prompt).symbol == "aligned"
+    p.robot_did("idle", False)  # waiting is not worth a line
+    p.robot_did("table_left", False)
+    p.robot_did("fetch:brown_cabinet", True)
+    shown = out.getvalue()
+    rows = [line for line in shown.splitlines() if line.startswith("  [")]
+    assert len(prompt.options) == 8 and len(rows) == 4 and max(map(len, rows)) <= 80
+    assert [k for row in rows for k in keys_of(row)] == [o.key for o in prompt.options]  # all, in order
+    assert "The robot moves the table left." in shown and "The robot fetches the brown cabinet." in shown
+    assert "waits" not in shown
+
+
+def test_ctrl_c_says_what_was_kept_and_resume_goes_on_at_the_next_step(tmp_path):
+    log = tmp_path / "P5.jsonl"
+    args = ["-m", "study.cli", "record", "--task", "fetch_tool", "--participant", "P5", "--out", str(log),
+            "--episodes", "1", "--seed", "2"]
+    child = spawn(args, ROOT)
+    child.expect(PROMPT_RE)
+    first = child.match.groups()[:2]
+    child.send(keys_of(child.match.group(4))[1])
+    child.expect(PROMPT_RE)
+    second = child.match.groups()[:2]
+    child.sendintr()
+    child.expect(pexpect.EOF)
+    child.close()
+    said = " ".join(child.before.split())
+    assert child.exitstatus == 130 and f"every answer given is kept in {log}" in said and "--resume" in said
+    assert len(read_keylog(log).answers) == 1
+    child = spawn([*args, "--resume"], ROOT)  # the same command, going on
+    child.expect(PROMPT_RE)
+    assert child.match.groups()[:2] == second != first  # the answered step is not asked again
+    while True:
+        child.send(keys_of(child.match.group(4))[1])
+        if child.expect([PROMPT_RE, pexpect.EOF]) == 1:
+            break
+    child.close()
+    assert child.exitstatus == 0, child.before
+    steps = [(e.episode, e.step) for e in read_keylog(log).answers]
+    assert steps[0] == tuple(map(int, first)) and len(steps) == len(set(steps)) >= 2
+    assert (tmp_path / "P5.png").exists() and cv2.imread(str(tmp_path / "P5.png")).shape[1] >= 320

@@ -238,3 +238,106 @@ def test_pilot_logs_are_shipped():
     logs = sorted(p.name for p in (Path(__file__).resolve().parents[1] / "participants" / "logs")
                   .glob("*.jsonl"))
     assert logs == [f"{p}_{t}.jsonl" for p in ("P11", "P12") for t in ("fetch_tool", "table_assembly")]
+
+
+# ---- version 2: the device, the practice episode, the server's time; resuming a log -----------
+WEB_EVENTS = [
+    KeyEvent(1.0, -1, 1, "colour", "b", "colour:brown", 0.8, server_rt=0.9, via="click"),
+    KeyEvent(2.0, 0, 1, "colour", "w", "colour:white", 0.6, server_rt=0.7, via="key"),
+]
+
+
+def test_version_2_round_trip_with_practice_and_server_times(tmp_path):
+    p = write_log(tmp_path / "w.jsonl", events=WEB_EVENTS, device="web", seeds={"episodes": [3], "practice": 9})
+    raw = lines(p)
+    assert raw[0]["version"] == FORMAT_VERSION == 2 and raw[0]["device"] == "web"
+    log = read_keylog(p)
+    assert log.header.device == "web" and log.events == WEB_EVENTS
+    assert [e.practice for e in log.events] == [True, False]
+    r = ReplayParticipant(p)
+    assert r.answer(prompt(-1, 1)).response_time == 0.8  # the practice episode comes first
+    assert r.answer(prompt(0, 1)).symbol == "colour:white"
+    r.assert_consumed(1)
+    keyboard = lines(write_log(tmp_path / "k.jsonl", events=EVENTS[:2]))
+    assert keyboard[0]["device"] == "keyboard" and set(keyboard[2]) == {"t", "episode", "step", "query", "key",
+                                                                        "symbol", "rt"}  # as in version 1
+
+
+def test_version_1_logs_read_and_keep_their_rules(tmp_path):
+    p = write_log(tmp_path / "a.jsonl")
+    objs = lines(p)
+    objs[0]["version"] = 1
+    del objs[0]["device"]
+    rewrite(p, objs)
+    assert read_keylog(p).header.device == "keyboard" and len(read_keylog(p).answers) == 3
+    objs[2]["server_rt"] = 0.5  # a version-2 field in a version-1 log
+    rewrite(p, objs)
+    expect_error(p, 3, "unknown event field", "server_rt")
+    objs[2].pop("server_rt")
+    objs[2]["episode"] = -1  # the practice episode is version 2's
+    rewrite(p, objs)
+    expect_error(p, 3, "negative")
+
+
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("episode", -2, "-1, the practice episode"), ("server_rt", -0.1, "negative"), ("server_rt", 1e999, "finite"),
+    ("via", "voice", "'via'"),
+])
+def test_bad_version_2_fields(tmp_path, field, value, words):
+    p = write_log(tmp_path / "w.jsonl", events=WEB_EVENTS, device="web")
+    objs = lines(p)
+    objs[1][field] = value
+    p.write_text("".join(json.dumps(o) + "\n" for o in objs).replace("Infinity", "1e999"))
+    with pytest.raises(KeyLogError, match=words):
+        read_keylog(p)
+
+
+def test_a_resumed_writer_appends_after_the_answers_and_cuts_a_torn_line(tmp_path):
+    p = write_log(tmp_path / "a.jsonl", events=EVENTS[:3])
+    p.write_bytes(p.read_bytes() + b'{"t": 2.5, "episode": 1, "st')  # the power went mid-line
+    w = KeyLogWriter(p, header(), resume=True)
+    assert w.resumed is not None and len(w.resumed.answers) == 2 and w.last_t == 2.0
+    w.write(EVENTS[3])
+    w.close()
+    assert [e.key for e in read_keylog(p).events] == ["x", "b", "w", "n"]  # whole, in order
+    with pytest.raises(KeyLogError, match="cannot be resumed"):
+        KeyLogWriter(p, header(participant="P98"), resume=True)
+    fresh = KeyLogWriter(tmp_path / "new.jsonl", header(), resume=True)  # nothing there yet: a new log
+    assert fresh.resumed is None and fresh.last_t == 0.0
+    fresh.close()
+
+
+def test_resumed_answers_are_given_back_before_the_live_ones(tmp_path):
+    from participants.replay import ResumedAnswers
+
+    given = ResumedAnswers(read_keylog(write_log(tmp_path / "a.jsonl", events=EVENTS[:3])))
+    assert given.pending and given.answer(prompt(0, 0)).symbol == "colour:brown"
+    assert given.answer(prompt(0, 1)).symbol == "colour:white" and not given.pending
+    assert given.answer(prompt(1, 0)) is None  # the person takes over here
+    assert not ResumedAnswers(None).pending
+
+
+def _unbound_protocol(tmp_path: Path, extra: str = "") -> Path:
+    root = Path(__file__).resolve().parents[1]
+    objs = lines(root / "participants" / "logs" / "P11_fetch_tool.jsonl")
+    objs[0]["protocol_checksum"] = "unbound"  # recorded without --protocol
+    rewrite(tmp_path / "P11.jsonl", objs)
+    path = tmp_path / "p.toml"
+    path.write_text('[study]\nid = "u"\ntasks = ["fetch_tool"]\nmethods = ["leapt_gru", "baseline_d"]\n'
+                    'episodes_per_task = 4\n\n[robot.fetch_tool]\norder = ["colour", "type"]\n\n'
+                    f'[[participants]]\nid = "P11"\nkind = "keylog"\nseed = 11\nkeylogs = {{ fetch_tool = "P11.jsonl" }}\n{extra}')
+    return path
+
+
+def test_an_unbound_log_is_refused_saying_so_and_accepted_when_the_protocol_says(tmp_path):
+    from study.errors import UserError
+    from study.session.enrolment import check_keylogs, dry_replay
+    from study.session.protocol.load import load_protocol
+
+    with pytest.raises(UserError) as info:
+        check_keylogs(load_protocol(_unbound_protocol(tmp_path)))
+    msg = str(info.value)
+    assert "unbound" in msg and 'recorded_under = "unbound"' in msg and "checksum differs" not in msg
+    accepted = load_protocol(_unbound_protocol(tmp_path, 'recorded_under = "unbound"\n'))
+    check_keylogs(accepted)
+    dry_replay(accepted)  # every answer still checked against the task and the robot

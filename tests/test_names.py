@@ -1,61 +1,76 @@
-"""Every method and every registered task has one display name and one colour, told apart from the
-others', and Rerun, the evaluation figures and the report use them."""
+"""Every registered method and task has one display name and one colour, told apart from the
+others', and every writer shows those: Rerun (`study.recording.writer`), the evaluation figures and
+the report. Each check reads the live registries, so it runs on them as shipped and with a method
+and a task added the way a contributor adds one (tests/toy_method.py, tests/toy_task.py); no check
+counts the methods or the tasks."""
 
-import matplotlib.colors as mcolors
 import pytest
 
-from leapt import models
-from study import names
+from leapt import methods
+from study import names, tasks
 from study.analysis import report
 from study.evaluation import figures
 from study.recording import writer as recording
-from study.session.protocol import load as protocol
-from study.tasks import REGISTRY, make_policy, study_task_names, task_class
+from study.tasks import make_policy, study_task_names, task_class
 from study.tasks.base import Task
 
-#: every method something can build, run or plot (a method added to any of them needs a name here)
-METHODS = tuple(dict.fromkeys((*models.METHODS, *protocol.METHODS, *names.METHODS)))
+TOY_TASK = ("toy_ball", "toy_task:ToyBall")  #: the toy task's one registry line (tests/toy_task.py)
 
 
-def test_every_method_has_a_distinct_display_name_and_colour():
-    assert METHODS, "no methods"
-    missing = [m for m in METHODS if m not in names.DISPLAY or m not in names.METHOD_RGB]
-    assert not missing, f"methods without a display name or colour in study/names.py: {missing}"
-    shown = [names.display(m) for m in METHODS]
-    assert len(set(shown)) == len(METHODS) and all(s != m for s, m in zip(shown, METHODS, strict=True))
-    colours = [names.rgb(m) for m in METHODS]
-    assert len(set(colours)) == len(METHODS), colours
-    # a series that is not a method (a policy condition) takes a palette colour, never a method's
-    assert not set(names.PALETTE_RGB) & set(colours)
+@pytest.fixture(params=["as shipped", "with a method and a task registered"])
+def registry(request, monkeypatch):
+    """The method and task registries as shipped, or each with one more line."""
+    if request.param != "as shipped":
+        from toy_method import ENTRY, NAME
+
+        monkeypatch.setitem(methods.REGISTRY, NAME, ENTRY)
+        monkeypatch.setitem(tasks.REGISTRY, *TOY_TASK)
+    return request.param
 
 
-def test_every_writer_uses_the_one_colour_and_name_of_each_method():
-    for i, m in enumerate(METHODS):
-        assert recording.method_colour(m, i) == names.rgb(m)
-        assert tuple(round(255 * c) for c in mcolors.to_rgb(figures.COLOURS[m])) == names.rgb(m)
-        assert figures.LABELS[m] == report.display(m) == names.DISPLAY[m]
+def test_every_writer_shows_the_registered_name_and_colour_of_each_method(registry):
+    # a writer that kept its own table, or a copy of the registry taken at import, fails here
+    for i, (m, entry) in enumerate(methods.REGISTRY.items()):
+        assert names.display(m) == report.display(m) == figures.LABELS[m] == entry.display
+        assert names.rgb(m) == recording.method_colour(m, i) == entry.rgb
+        assert figures.COLOURS[m] == names.hex_colour(m, i) == "#{:02x}{:02x}{:02x}".format(*entry.rgb)
 
 
-def test_every_registered_task_has_a_display_name_and_colour_distinct_from_the_others():
-    shown = {t: names.display(t) for t in REGISTRY}
-    assert shown == {t: task_class(t).display_name for t in REGISTRY}
-    assert len(set(shown.values())) == len(REGISTRY) and all(v != t for t, v in shown.items())
-    colours = {t: names.rgb(t) for t in REGISTRY}
-    assert colours == {t: task_class(t).colour for t in REGISTRY}
-    assert len(set(colours.values())) == len(REGISTRY), colours
+def test_the_methods_are_told_apart_from_each_other_and_from_every_other_series(registry):
+    listed = tuple(methods.REGISTRY)
+    assert listed and names.METHODS == listed
+    shown = [names.display(m) for m in listed]
+    assert len(set(shown)) == len(listed) and not set(shown) & set(listed), shown  # a name, not the key
+    colours = [names.rgb(m) for m in listed]
+    assert len(set(colours)) == len(listed), colours
+    # the truth's grey and the palette of other series (policy conditions) are never a method's
+    assert names.TRUTH_RGB not in colours and not set(names.PALETTE_RGB) & set(colours)
+    for j in range(len(names.PALETTE_RGB) + 1):  # and a series that is not a method gets the palette
+        assert names.rgb("condition", j) == names.PALETTE_RGB[j % len(names.PALETTE_RGB)]
+    assert names.display("condition") == "condition"
+
+
+def test_every_task_has_its_classs_name_and_colour_told_apart_from_the_others(registry):
+    registered = tuple(tasks.REGISTRY)
+    for t in registered:
+        cls = task_class(t)
+        assert names.display(t) == report.display(t) == cls.display_name != t
+        assert names.rgb(t) == cls.colour and names.hex_colour(t) == names.hex_of(cls.colour)
+    shown = {names.display(t) for t in registered}
+    colours = {names.rgb(t) for t in registered}
+    assert len(shown) == len(colours) == len(registered), (shown, colours)
     # a task that declares no colour would be the base class's grey; a method's colour is taken
-    assert Task.colour not in colours.values()
-    assert not set(colours.values()) & {names.rgb(m) for m in METHODS}
+    assert Task.colour not in colours
+    assert not colours & {names.rgb(m) for m in methods.REGISTRY}
 
 
-@pytest.mark.parametrize("task", list(REGISTRY))
-def test_the_study_tasks_are_the_registered_tasks_with_a_session_robot(task):
-    if task in study_task_names():
-        assert make_policy(task) is not None
-    else:
-        with pytest.raises(ValueError, match="not a study task"):
-            make_policy(task)
-
-
-def test_there_is_a_study_task():
-    assert study_task_names() and set(study_task_names()) <= set(REGISTRY)
+def test_the_study_tasks_are_the_registered_tasks_with_a_session_robot(registry):
+    study = study_task_names()
+    assert study and set(study) <= set(tasks.REGISTRY)
+    assert (TOY_TASK[0] in study) == (registry != "as shipped")  # a registered study task is one at once
+    for t in tasks.REGISTRY:
+        if t in study:
+            assert make_policy(t) is not None
+        else:
+            with pytest.raises(ValueError, match="not a study task"):
+                make_policy(t)

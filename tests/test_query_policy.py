@@ -1,13 +1,13 @@
 """Information-gain query policies: the formula against hand-computed cases with exact
 beliefs, the answer model against the scripted participants, the policies' choices, the protocol
-options, and one tiny end-to-end session (results, manifest, report section, recording)."""
+options (their errors: test_reliability_protocol.py), and one tiny end-to-end session (results,
+manifest, report section, recording)."""
 
 from __future__ import annotations
 
 import inspect
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +17,6 @@ import pytest
 
 from participants.base import QueryPrompt
 from participants.scripted import ScriptedParams, ScriptedParticipant
-from study.errors import UserError
 from study.session.protocol.load import load_protocol, williams_orders
 from study.session.query_policy import (
     POPULATION_COARSE_RATE,
@@ -279,67 +278,10 @@ def test_existing_protocols_are_unchanged():
             assert plan[0].condition.options == p.robot
 
 
-BASE = """[study]
-id = "t"
-tasks = ["fetch_tool", "table_assembly"]
-methods = ["leapt_transformer", "leapt_gru"]
-episodes_per_task = 1
-"""
-PEOPLE = '\n[[participants]]\nid = "A"\nkind = "scripted"\nseed = 1\n'
-CONDS = '\n[[robot.conditions]]\nid = "s"\npolicy = "scripted"\n\n[[robot.conditions]]\nid = "b"\npolicy = "information_gain"\n'
-
-
-@pytest.mark.parametrize(("extra", "key"), [
-    ('[robot.fetch_tool]\npolicy = "greedy"\n', "robot.fetch_tool.policy"),
-    ('[robot.fetch_tool]\npolicy = "information_gain"\nquery_cost = -1\n', "robot.fetch_tool.query_cost"),
-    ('[robot.fetch_tool]\npolicy = "information_gain"\nquery_cost = "a lot"\n', "robot.fetch_tool.query_cost"),
-    ('[robot.table_assembly]\npolicy = "information_gain"\nbelief = "baseline_s"\n', "robot.table_assembly.belief"),
-    ('[robot.table_assembly]\nquery_cost = 0.2\n', "robot.table_assembly.query_cost"),
-    ('[robot.fetch_tool]\npolicy = "information_gain"\norder = ["colour"]\n', "robot.fetch_tool.order"),
-    ('[robot]\nconditions = [{ id = "s", policy = "scripted" }]\n', "robot.conditions"),
-    ('[robot.fetch_tool]\npolicy = "scripted"\n' + CONDS, "robot.fetch_tool.policy"),
-    (CONDS.replace('id = "b"', 'id = "s"'), "robot.conditions[1].id"),
-    (CONDS + 'colour = "red"\n', "robot.conditions[1].colour"),
-    ('[human_poses]\nfetch_tool = ["standing"]\n', "human_poses.fetch_tool"),
-    ('[human_poses]\nfalse_belief = ["front"]\n', "human_poses.false_belief"),
-])
-def test_bad_policy_options_name_file_and_field(tmp_path, extra, key):
-    path = tmp_path / "p.toml"
-    path.write_text(BASE + extra + PEOPLE)
-    with pytest.raises(UserError) as err:
-        load_protocol(path)
-    msg = str(err.value)
-    assert msg.startswith(f"{path}: [{key}]") and msg.count("; ") >= 1 and "\n" not in msg
-
-
-def test_key_logs_are_refused_with_a_query_design(tmp_path):
-    log = ROOT / "participants" / "logs" / "P11_fetch_tool.jsonl"
-    logs = f'keylogs = {{ fetch_tool = "{log}", table_assembly = "{log}" }}'
-    path = tmp_path / "p.toml"
-    path.write_text(BASE + '[human_poses]\nfetch_tool = ["far"]\n' + PEOPLE
-                    + f'\n[[participants]]\nid = "K"\nkind = "keylog"\nseed = 2\n{logs}\n')
-    with pytest.raises(UserError, match=r"\[participants\] key-log participants \(K\)"):
-        load_protocol(path)
-
-
-def test_cli_exits_2_on_a_bad_policy(tmp_path, capsys):
-    from study.cli import main
-
-    path = tmp_path / "p.toml"
-    path.write_text(BASE + '[robot.fetch_tool]\npolicy = "information_gain"\nbelief = "oracle"\n' + PEOPLE)
-    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
-    assert "robot.fetch_tool.belief" in capsys.readouterr().err
-
-
 # ---- one tiny session end to end ----------------------------------------------------------------
 @pytest.fixture(scope="module")
-def tiny_models(tmp_path_factory) -> Path:
-    sys.path.insert(0, str(Path(__file__).parent))
-    from tiny_models import build_checkpoints
-
-    root = tmp_path_factory.mktemp("qp")
-    for task in ("fetch_tool", "table_assembly"):
-        ckpt = build_checkpoints(root, task)
+def tiny_models(ckpt) -> Path:
+    """The session's tiny models of both tasks, with the ego classifiers the policies read."""
     return ckpt
 
 

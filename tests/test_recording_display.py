@@ -15,6 +15,7 @@ from recording_env import METHODS, PROPS, TASKS
 from study import names
 from study.recording import writer
 from study.recording.blueprint import default_blueprint
+from study.recording.content import DialogueDocument
 from study.recording.layout import BELIEFS
 from study.recording.verify import read_entities
 from study.recording.writer import SessionRecording, dialog_entry
@@ -146,3 +147,13 @@ def test_the_closed_file_is_compacted(recorded):
     chunks = [c for c in RrdReader(path).stream().to_chunks() if c.entity_path.startswith(f"/{TASK}/methods/")]
     rows = sum(c.num_rows for c in chunks)
     assert rows >= 4 * len(chunks), f"{rows} rows in {len(chunks)} chunks: the file was not compacted"
+
+
+def test_the_transcript_heads_a_practice_episode_as_practice():
+    """The practice episode (index -1) is not shown as "Episode 0"; the study's episodes count from 1."""
+    doc = DialogueDocument()
+    doc.begin(-1)
+    doc.exchange(0, {"query": "colour?", "answer": "red", "response_time_s": 1.5})
+    assert doc.markdown().startswith("**Practice episode**") and "red" in doc.markdown()
+    doc.begin(0)
+    assert doc.markdown().startswith("**Episode 1**")

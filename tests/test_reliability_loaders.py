@@ -12,7 +12,7 @@ import pickle
 
 import pytest
 import torch
-from reliability_env import one_sentence
+from reliability_env import one_sentence, refused
 from torch import nn
 
 import leapt
@@ -31,10 +31,6 @@ from study.trained import shipped
 from study.trained.export import check_export_targets
 
 TASK = "fetch_tool"
-
-
-def snapshot(root):
-    return {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
 
 
 class _Payload:
@@ -96,11 +92,8 @@ def test_bad_checkpoint_is_one_sentence(tmp_path, capsys, case, write, words):
     if case.startswith("malicious"):
         assert "truncated" not in msg and "GLOBAL" in msg
     # through the CLI: `train` reads an existing checkpoint in --out before any work
-    before = snapshot(tmp_path)
     argv = ["train", "--task", TASK, "--method", "leapt_gru", "--data", str(tmp_path / "none"), "--out", str(path.parent)]
-    assert main(argv) == 2
-    one_sentence(capsys.readouterr().err, str(path), words, "delete it")
-    assert snapshot(tmp_path) == before
+    refused(tmp_path, argv, capsys, str(path), words, "delete it")
     assert not (tmp_path / "ck" / "PWNED").exists()
 
 
@@ -158,11 +151,9 @@ def test_bad_manifest_is_one_sentence(tmp_path, capsys, case, raw, words):
         load_dataset(data)
     msg = str(err.value)
     assert str(data / "manifest.json") in msg and words in msg and "leapt-study collect" in msg and "\n" not in msg, msg
-    before = snapshot(tmp_path)
     argv = ["train", "--task", TASK, "--method", "leapt_gru", "--data", str(data), "--out", str(tmp_path / "ck")]
-    assert main(argv) == 2
-    one_sentence(capsys.readouterr().err, "manifest.json", words, "leapt-study collect")
-    assert snapshot(tmp_path) == before and not (tmp_path / "ck").exists()
+    refused(tmp_path, argv, capsys, "manifest.json", words, "leapt-study collect")
+    assert not (tmp_path / "ck").exists()
 
 
 def test_a_real_dataset_still_loads(tmp_path):
@@ -211,10 +202,9 @@ def test_bad_classifier_is_one_sentence(tmp_path, capsys, case, write, words):
     with pytest.raises(ValueError) as err:  # what `evaluate` / `run` use on a raw folder
         load_stored_classifier(TASK, "world", root)
     assert "leapt-study classifiers train" in str(err.value)
-    before = snapshot(tmp_path)
-    assert main(["classifiers", "train", "--task", TASK, "--out", str(root), "--quiet"]) == 2
-    one_sentence(capsys.readouterr().err, str(path), words, "nothing was changed")
-    assert snapshot(tmp_path) == before and not (root / "PWNED").exists()
+    refused(tmp_path, ["classifiers", "train", "--task", TASK, "--out", str(root), "--quiet"], capsys,
+            str(path), words, "nothing was changed")
+    assert not (root / "PWNED").exists()
 
 
 def test_a_real_classifier_still_loads(tmp_path):
@@ -291,10 +281,8 @@ SIDECARS = [
 @pytest.mark.parametrize("case, make, words", SIDECARS, ids=[c[0] for c in SIDECARS])
 def test_bad_sidecar_is_one_sentence(tmp_path, capsys, case, make, words):
     side = make(tmp_path)
-    before = snapshot(tmp_path)
-    assert main(["models", "verify", "--models", str(tmp_path / "m"), "--task", TASK]) == 2
-    one_sentence(capsys.readouterr().err, str(side), words, "make models")
-    assert snapshot(tmp_path) == before
+    refused(tmp_path, ["models", "verify", "--models", str(tmp_path / "m"), "--task", TASK], capsys,
+            str(side), words, "make models")
 
 
 @pytest.mark.parametrize("changes, words", [({"heldout": [1]}, "field `heldout.accuracy` is missing"),
@@ -392,11 +380,7 @@ OUTPUTS = [
 
 @pytest.mark.parametrize("case, make, named, words", OUTPUTS, ids=[c[0] for c in OUTPUTS])
 def test_output_refused_and_nothing_changed(tmp_path, capsys, case, make, named, words):
-    argv = make(tmp_path)
-    before = snapshot(tmp_path)
-    assert main(argv) == 2
-    one_sentence(capsys.readouterr().err, named, words)
-    assert snapshot(tmp_path) == before
+    refused(tmp_path, make(tmp_path), capsys, named, words)
 
 
 def test_outputs_of_our_own_are_accepted(tmp_path):

@@ -6,13 +6,9 @@ from __future__ import annotations
 
 import pytest
 from demo_results import write_demo_results
-from reliability_env import one_sentence
+from reliability_env import refused
 
 from study.cli import main
-
-
-def snapshot(root):
-    return {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
 
 
 def record(out, *extra):
@@ -139,10 +135,7 @@ CASES = [
 @pytest.mark.parametrize("case, make", CASES, ids=[c[0] for c in CASES])
 def test_refused_and_nothing_changed(tmp_path, capsys, case, make):
     argv, named, words = make(tmp_path)
-    before = snapshot(tmp_path)
-    assert main(argv) == 2
-    one_sentence(capsys.readouterr().err, named, words)
-    assert snapshot(tmp_path) == before
+    refused(tmp_path, argv, capsys, named, words)
 
 
 def test_report_rewrites_its_own_files_and_warns_about_missing_recordings(tmp_path, capsys):

@@ -4,29 +4,18 @@ agrees with statsmodels AnovaRM (kept here, out of the hot path)."""
 
 from __future__ import annotations
 
-import json
 import tracemalloc
 
 import numpy as np
 import pytest
-from reliability_env import one_sentence
-from stats_tables import scores, tidy
+from reliability_env import refused
+from stats_tables import analyze_tidy, finite_json, scores, tidy
+from stats_tables import stats_args as stats
 from statsmodels.stats.anova import AnovaRM
 
 from study.analysis.anova import rm_anova
-from study.analysis.stats import analyze
 from study.analysis.tables import prepare
 from study.cli import main
-
-
-def stats(path, *extra: str) -> list[str]:
-    return ["stats", str(path), "--dv", "y", "--within", "cond", "--subject", "subject", *extra]
-
-
-def finite_json(text: str) -> dict:
-    def refuse(name: str):
-        raise AssertionError(f"{name} in the JSON output")
-    return json.loads(text, parse_constant=refuse)
 
 
 # ---- table-driven: inputs that are refused ---------------------------------------------------
@@ -95,10 +84,7 @@ REFUSED = [("a folder as FILE", _dir), ("--out in a missing folder", _out_missin
 @pytest.mark.parametrize("case, make", REFUSED, ids=[c[0] for c in REFUSED])
 def test_refused_with_one_sentence(tmp_path, capsys, case, make):
     argv, named, words = make(tmp_path)
-    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
-    assert main(argv) == 2
-    one_sentence(capsys.readouterr().err, named or argv[1], words)
-    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before  # nothing touched
+    refused(tmp_path, argv, capsys, named or argv[1], words)
 
 
 # ---- table-driven: edge inputs that are valid -------------------------------------------------
@@ -117,7 +103,7 @@ def test_tiny_and_huge_scales_give_the_unit_scale_result(tmp_path, capsys, scale
     tidy(scores(n=7, k=4, seed=2) * scale).to_csv(src, index=False)
     assert main(stats(src, "--json")) == 0
     out = finite_json(capsys.readouterr().out)
-    ref = analyze(tidy(scores(n=7, k=4, seed=2)), "y", "cond", "subject")
+    ref = analyze_tidy(tidy(scores(n=7, k=4, seed=2)), source=None)
     assert out["anova"]["F"] == pytest.approx(ref.anova.F, rel=1e-9)
     assert out["sphericity"]["mauchly_w"] == pytest.approx(ref.sphericity.mauchly_w, rel=1e-9)
     assert out["anova"]["ss_error"] == pytest.approx(ref.anova.ss_error * scale**2, rel=1e-9)
@@ -152,7 +138,7 @@ def _peak_bytes(n: int) -> int:
     df = tidy(scores(n=n, k=5, seed=1)).astype({"y": str})
     tracemalloc.start()
     try:
-        analyze(df, "y", "cond", "subject")
+        analyze_tidy(df, source=None)
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

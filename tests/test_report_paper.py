@@ -8,7 +8,6 @@ import html
 import io
 import re
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -16,6 +15,7 @@ import pytest
 from demo_results import write_demo_results
 from matplotlib.collections import PolyCollection
 from PIL import Image
+from results_env import copy_active_slice
 from scipy import stats as sps
 
 from study import names, results
@@ -31,8 +31,6 @@ from study.analysis.report_figures import box_plot, choose_scale, curve_plot, st
 from study.analysis.report_load import load_results, load_session
 from study.analysis.report_policy import MEASURE_NAMES, POLICY_MEASURES, query_policy_blocks
 from study.errors import UserError
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -195,10 +193,11 @@ def test_no_snake_case_names_in_the_prose(built):
         assert name in md
 
 
-def test_query_policy_text_uses_display_names():
-    """The query-policy section of the committed active-robot study, as the report shows it:
-    every measure, method, policy and p adjustment by its display name, none by its code name."""
-    folder = ROOT / "results" / "active"
+def test_query_policy_text_uses_display_names(tmp_path):
+    """The query-policy section of the committed active-robot study (its first participants, one
+    per condition order: results_env.py), as the report shows it: every measure, method, policy
+    and p adjustment by its display name, none by its code name."""
+    folder = copy_active_slice(tmp_path / "active")
     session = load_session(folder)
     blocks = query_policy_blocks(load_results(folder, session), session, session.methods, "results.csv")
     texts = [t for b in blocks for t in (b.text, b.caption, *(b.headers or []), *(c for r in b.rows or [] for c in r))
@@ -206,8 +205,12 @@ def test_query_policy_text_uses_display_names():
     code = [*names.METHODS, *MEASURE_NAMES, "information_gain", "bonf", "bayes"]
     assert [(c, t) for t in texts for c in code if re.search(rf"\b{c}\b", t)] == []
     shown = " ".join(texts)
+    beliefs = {o.get("belief") for c in session.design["conditions"] for o in c.get("options", {}).values()
+               if o.get("policy") == "information_gain"}
+    model_beliefs = sorted(beliefs - {"bayes", None})
+    assert model_beliefs  # the active study has a model-driven robot: its belief is a method
     for name in (*MEASURE_NAMES.values(), "information gain (Bayes)", "Bonferroni-adjusted",
-                 *(f"information gain ({names.display(m)})" for m in session.methods if m in shown)):
+                 *(f"information gain ({names.display(m)})" for m in model_beliefs)):
         assert name in shown, name
 
 

@@ -19,7 +19,8 @@ import pytest
 from oracle import _counts
 
 from study.evaluation import metrics
-from study.session import participant as session
+from study.session import levels as session
+from study.session.protocol.load import load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 120  # 120 · p is an integer for every belief these episodes reach (1/13 excepted: see below)
@@ -89,7 +90,7 @@ def run(tmp_path_factory) -> list[dict]:
     found = []
     try:
         for index, pid in enumerate(("S01", "S02")):  # S02 answers with errors and coarse answers
-            session.run_participant(session.Job(str(protocol), str(out), index, checkpoints="unused"))
+            session.run_participant(session.Job(load_protocol(protocol), str(out), index, checkpoints="unused"))
             with (out / "parts" / f"{pid}.csv").open() as f:
                 found += list(csv.DictReader(f))
     finally:

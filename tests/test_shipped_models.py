@@ -36,10 +36,10 @@ TASK = "fetch_tool"
 
 # ---- the format and the exporter, on tiny models trained here -------------------------------------
 @pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    from tiny_models import export_tiny
-
-    return export_tiny(tmp_path_factory.mktemp("tiny"), TASK)
+def env(exported):
+    """The session's tiny models (conftest.py), exported: {"root", "ckpt", "models"}; read-only."""
+    assert exported["models"].joinpath(TASK).is_dir()
+    return exported
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ import pandas as pd
 import pingouin as pg
 import pytest
 from scipy import stats as sps
+from stats_tables import stats_args
 from statsmodels.stats.multitest import multipletests
 
 from study.analysis import apa
@@ -172,7 +173,10 @@ def test_agrees_with_pingouin_on_random_data(seed, n, k):
         assert c.cohen_dz == pytest.approx(d.mean() / d.std(ddof=1), abs=1e-9)
 
 
-@pytest.mark.parametrize("seed,n,k", [(11, 12, 4), (12, 9, 3), (13, 10, 2)])
+# seed 18 at n = 9, k = 4: ties in 5 of the 6 pairs' differences, zeros beside ties in 2 (with
+# ties or zeros and n <= 13, scipy's Wilcoxon p is an exact test over all 2**n sign flips: a small
+# n keeps that quick)
+@pytest.mark.parametrize("seed,n,k", [(18, 9, 4), (12, 9, 3), (13, 10, 2)])
 def test_nonparametric_agrees_with_scipy_and_pingouin(seed, n, k):
     wide = random_wide(seed, n, k).round(1)  # rounding produces ties
     data = long(wide)
@@ -247,8 +251,7 @@ def test_cli_text_and_out(tmp_path):
     path = tmp_path / "tidy.csv"
     long(pd.DataFrame(BUSHTUCKER, columns=ANIMALS)).to_csv(path, index=False)
     out = tmp_path / "stats.txt"
-    rc = main(["stats", str(path), "--dv", "y", "--within", "cond", "--subject", "subject",
-               "--out", str(out)])
+    rc = main(stats_args(path, "--out", str(out)))
     text = out.read_text(encoding="utf-8")
     assert rc == 0 and "F(1.60, 11.19) = 3.79, p = .063" in text and "Friedman" in text
 

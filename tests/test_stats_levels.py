@@ -5,26 +5,20 @@ refusal's time is bench/stats_levels.py's.)"""
 
 from __future__ import annotations
 
-import numpy as np
-import pandas as pd
-import pytest
 from reliability_env import one_sentence
+from stats_tables import analyze_tidy, refuses, scores, stats_args, tidy
 
 from study.analysis import cost
-from study.analysis.stats import analyze
 from study.cli import main
-from study.errors import UserError
 
 
-def table(n: int, k: int, seed: int = 0) -> pd.DataFrame:
-    rng = np.random.default_rng(seed)
-    return pd.DataFrame({"subject": np.repeat([f"s{i}" for i in range(n)], k),
-                         "cond": np.tile([f"c{j:03d}" for j in range(k)], n),
-                         "y": rng.normal(size=n * k) + np.tile(np.arange(k), n)})
+def table(n: int, k: int, seed: int = 0):
+    """n subjects x k conditions c000, c001, ... (more than the alphabet's letters)."""
+    return tidy(scores(n, k, seed), [f"c{j:03d}" for j in range(k)])
 
 
 def stats(path, *extra: str) -> int:
-    return main(["stats", str(path), "--dv", "y", "--within", "cond", "--subject", "subject", *extra])
+    return main(stats_args(path, *extra))
 
 
 def test_300_levels_are_refused_in_one_sentence(tmp_path, capsys):
@@ -48,15 +42,14 @@ def test_max_levels_moves_the_bound(tmp_path, capsys):
 
 
 def test_the_report_gets_the_same_bound():
-    with pytest.raises(UserError, match="has 51 levels, more than the 50"):
-        analyze(table(3, 51), "y", "cond", "subject")
+    refuses(table(3, 51), "has 51 levels, more than the 50")
 
 
 def test_a_long_analysis_says_its_cost_first(monkeypatch, capsys):
     monkeypatch.setattr(cost, "NOTICE_S", 0.0)
-    analyze(table(6, 5), "y", "cond", "subject")
+    analyze_tidy(table(6, 5))
     assert capsys.readouterr().err == ("leapt-study: 6 subjects x 5 conditions: 10 pairwise comparisons (paired t, "
                                        "Wilcoxon, Bayes factor); this takes about 0 s\n")
     monkeypatch.setattr(cost, "NOTICE_S", 3.0)
-    analyze(table(6, 5), "y", "cond", "subject")
+    analyze_tidy(table(6, 5))
     assert capsys.readouterr().err == ""

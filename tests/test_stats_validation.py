@@ -8,28 +8,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from stats_tables import scores, tidy
+from stats_tables import SRC, refuses, scores, stats_args, tidy
+from stats_tables import analyze_tidy as run
 
 from study.analysis.stats import analyze
 from study.analysis.tables import read_csv
 from study.cli import main
 from study.errors import UserError
-
-SRC = "results.csv"
-
-
-def run(df: pd.DataFrame, **kw):
-    return analyze(df, "y", "cond", "subject", source=SRC, **kw)
-
-
-def refuses(df: pd.DataFrame, *words: str, **kw) -> str:
-    with pytest.raises(UserError) as err:
-        run(df, **kw)
-    msg = str(err.value)
-    assert SRC in msg, msg
-    for w in words:
-        assert w in msg, msg
-    return msg
 
 
 def test_missing_cell_drops_subject_and_reports_it():
@@ -161,7 +146,7 @@ def test_csv_errors(tmp_path):
         read_csv(str(tmp_path / "nope.csv"))
     p = tmp_path / "x.csv"
     p.write_text("subject,cond,y\ns0,A,1\ns0,B,abc\ns1,A,2\ns1,B,3\n")
-    rc = main(["stats", str(p), "--dv", "y", "--within", "cond", "--subject", "subject"])
+    rc = main(stats_args(p))
     assert rc == 2
 
 

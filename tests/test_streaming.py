@@ -21,11 +21,9 @@ TASK = "fetch_tool"
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory):
+def models(exported):
     """Tiny models in the shipped format (so the session also runs on an exported folder)."""
-    from tiny_models import export_tiny
-
-    return export_tiny(tmp_path_factory.mktemp("tiny"), TASK)["models"]
+    return exported["models"]
 
 
 def _protocol(tmp_path: Path, participants: int = 2) -> Path:

@@ -39,7 +39,8 @@ def registered(monkeypatch):
 def test_the_registry_line_is_all_that_names_colours_and_builds_it(registered):
     from study import names
     from study.evaluation import figures, run
-    from study.session import protocol, protocol_schema
+    from study.session.protocol import load as protocol
+    from study.session.protocol import schema as protocol_schema
     from study.trained import shipped
 
     # every list of methods, wherever it was imported from and whenever, now holds it

@@ -1,5 +1,6 @@
 """Adding a task takes one module and one registry line: a fourth, toy task (tests/toy_task.py)
-runs a study session and an evaluation with nothing else edited."""
+is collected, trained, given its classifiers, run in a study session and evaluated through
+`leapt-study` (`study.cli.main`) with nothing else edited."""
 
 from __future__ import annotations
 
@@ -47,20 +48,31 @@ def registered():
 
 @pytest.fixture(scope="module")
 def toy_models(registered, tmp_path_factory):
-    """The toy task's models trained briefly by the real pipeline (collect, train, classifiers)."""
-    from study.collect import collect_dataset
-    from study.instrument.classifiers import TrainConfig, checkpoint_path, train_classifier
-    from study.trained.training import train_task_models
-
+    """The toy task's data, models and classifiers made by the commands a user runs (`collect`,
+    `train`, `classifiers train`), briefly: the toy's preset trains for one epoch and its classifier
+    settings are tiny."""
     root = tmp_path_factory.mktemp("toy")
-    ckpt = root / "checkpoints"
-    collect_dataset(TOY, episodes=6, seed=3, out_dir=root / "data" / TOY, progress=False)
-    train_task_models(TOY, [*METHODS, "perspective"], "pilot", root / "data" / TOY, ckpt / TOY,
-                      seed=0, epochs=1, resume=False, collect_if_missing=False)
-    for view in ("world", "ego"):
-        clf = train_classifier(TOY, view, seed=0, config=TrainConfig(n_train_per_class=12, n_test_per_class=4, epochs=2))
-        clf.save(checkpoint_path(TOY, view, ckpt / "classifiers"))
+    ckpt, data = root / "checkpoints", root / "data" / TOY
+    assert main(["collect", "--task", TOY, "--episodes", "6", "--seed", "3", "--out", str(data)]) == 0
+    # trained before its classifiers, as in a first run: the LEAPT re-seed rule and the check table
+    # are then off (said as warnings), so each model is trained once
+    assert main(["train", "--task", TOY, "--data", str(data), "--out", str(ckpt / TOY), "--seed", "0",
+                 "--epochs", "1"]) == 0
+    assert main(["classifiers", "train", "--task", TOY, "--out", str(ckpt / "classifiers"), "--quiet"]) == 0
     return ckpt
+
+
+def test_the_commands_made_the_toy_tasks_models(toy_models, capsys):
+    from study.trained.store import load_classifier
+
+    assert sorted(p.name for p in (toy_models / TOY).glob("*.pt")) == sorted(f"{m}.pt" for m in [*METHODS, "perspective"])
+    for view in ("world", "ego"):
+        clf = load_classifier(TOY, view, toy_models)
+        assert clf.task == TOY and clf.classes == ["red", "blue"] and clf.accuracy >= 0.99
+    capsys.readouterr()
+    # the commands list the tasks when they are called: a refusal names the toy task among them
+    assert main(["classifiers", "train", "--task", "toy_bal"]) == 2
+    assert f"use one of fetch_tool, table_assembly, false_belief, {TOY} or all" in capsys.readouterr().err
 
 
 def test_the_toy_task_is_a_study_task_by_its_own_declaration(registered):

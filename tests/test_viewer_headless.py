@@ -18,7 +18,7 @@ import pytest
 from recording_env import TASKS, write_session  # tests/ is on sys.path (no package)
 
 from study.recording import viewer
-from study.recording.verify import rerun_executable
+from study.recording.verify import read_entities, rerun_executable
 from study.recording.viewer import viewer_check
 
 ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
@@ -75,7 +75,10 @@ def test_every_view_displayed_and_drawn(session, tmp_path, monkeypatch):
 
 def test_an_empty_view_fails_the_check(session, tmp_path):
     planted = tmp_path / "P01.rrd"
-    drops = [arg for entity in PLANTED for arg in ("--drop-entity", entity)]
+    # Fetch-Tool's entities go too: the check passes over a task with no data, and its views are
+    # test_every_view_displayed_and_drawn's (half the viewer's work here)
+    dropped = [*PLANTED, *(e for e in read_entities(session) if e.startswith("/fetch_tool/"))]
+    drops = [arg for entity in dropped for arg in ("--drop-entity", entity)]
     subprocess.run([rerun_executable(), "rrd", "filter", str(session), "-o", str(planted), *drops],
                    check=True, capture_output=True, env={**os.environ, "RERUN_ANALYTICS": "0"})
     reports = viewer_check(planted)

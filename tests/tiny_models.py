@@ -1,6 +1,6 @@
-"""Tiny trained models of one task for the shipped-model and streaming tests: a 6-episode dataset,
-the five models trained for one epoch, both classifiers trained briefly (the real pipeline, at the
-code's model config, just far fewer steps). Nothing here is a usable model."""
+"""Tiny trained models of one task for the session, shipped-model and streaming tests: a 6-episode
+dataset, the five models trained for one epoch, both classifiers trained briefly (the real
+pipeline, at the code's model config, just far fewer steps). Nothing here is a usable model."""
 
 from __future__ import annotations
 
@@ -29,10 +29,13 @@ def build_checkpoints(root: Path, task: str = TASK) -> Path:
 
 
 def export_tiny(root: Path, task: str = TASK) -> dict[str, Path]:
-    """Tiny checkpoints of `task` under `root` and their export in the shipped format."""
+    """The tiny checkpoints of `task` under `root` (built by :func:`build_checkpoints` unless
+    `root/checkpoints` holds them already) and their export in the shipped format, `root/models`."""
     from study.cli import main
 
-    ckpt = build_checkpoints(root, task)
+    ckpt = root / "checkpoints"
+    if not (ckpt / task).is_dir():
+        build_checkpoints(root, task)
     out = root / "models"
     assert main(["models", "export", "--from", str(ckpt), "--out", str(out), "--task", task]) == 0
     return {"root": root, "ckpt": ckpt, "models": out}

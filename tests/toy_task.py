@@ -11,6 +11,8 @@ evaluation on it without touching any other module.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+
 import numpy as np
 
 from leapt.presets import TrainPreset
@@ -61,6 +63,7 @@ class ToyBall(Task):
 
     name = "toy_ball"
     display_name = "Toy-Ball"
+    seed_key = 3  # the position it was registered at before seeds had keys: its numbers stay the same
     colour = (140, 86, 75)
     T = 3
     presets = {p: TrainPreset(p, 8, 3, epochs=1, pt_epochs=1, ckpt_every=1) for p in ("pilot", "paper")}
@@ -75,6 +78,8 @@ class ToyBall(Task):
     label_name = "ball_colour"
     label_classes = COLOURS
     static_hidden_state = True
+    # tiny classifiers that still pass the instrument's 99 % (two colours, one seat each way)
+    classifier_settings = {"n_train_per_class": 16, "n_test_per_class": 8, "epochs": 10, "batch": 8}
 
     def worldbody_xml(self) -> str:
         parts = [
@@ -160,11 +165,11 @@ class ToyBall(Task):
         return TestPlan("honest", reset_seed, {"colour": cell["colour"]}, "colour", [0, 1],
                         hidden=f"colour {cell['colour']}")
 
-    def test_actor(self, plan: TestPlan):
+    def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
         policy = self.session_policy()
         return policy.act
 
-    def preview_episode(self, seed: int):
+    def preview_episode(self, seed: int) -> Iterator[Step]:
         step = self.reset(seed, colour=0)
         yield step
         policy = self.session_policy()

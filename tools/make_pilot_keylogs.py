@@ -40,7 +40,7 @@ TASKS = ("fetch_tool", "table_assembly")
 EPISODES = 4
 PROTOCOL = ROOT / "protocols" / "pilot.toml"
 PROMPT_RE = re.compile(r"\[episode (\d+) step (\d+)\] Robot asks \((\w+)\)[^\n]*\n"
-                       r"(?:[^\n]*your view[^\n]*\n)?([^\n]*)\nkey> ")
+                       r"(?:[^\n]*your view[^\n]*\n)?((?:  \[[^\n]*\n)+)key> ")  # the key map: rows
 
 
 def parse_key_map(line: str) -> dict[str, str]:

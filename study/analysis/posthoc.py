@@ -14,6 +14,7 @@ from scipy import stats as sps
 
 from study.analysis.bayes import log10_bf10
 from study.analysis.rm_results import Comparison, Friedman, WilcoxonComparison
+from study.analysis.signed_rank import exact_p_with_ties, scipy_uses_permutation
 from study.errors import UserError
 
 PADJUST_METHODS = ("bonf", "holm")
@@ -85,12 +86,16 @@ def _wilcoxon_posthoc(wide: pd.DataFrame, padjust: str, alpha: float) -> list[Wi
     for i, j in combinations(range(y.shape[1]), 2):
         d = y[:, i] - y[:, j]
         nz = d[d != 0]
-        res = sps.wilcoxon(y[:, i], y[:, j], zero_method="wilcox", alternative="two-sided")
         ranks = sps.rankdata(np.abs(nz))
         r_plus, r_minus = float(ranks[nz > 0].sum()), float(ranks[nz < 0].sum())
+        if nz.size and scipy_uses_permutation(d):  # counted exactly: SciPy would enumerate 2^n flips
+            stat, p = min(r_plus, r_minus), exact_p_with_ties(d)
+        else:
+            res = sps.wilcoxon(y[:, i], y[:, j], zero_method="wilcox", alternative="two-sided")
+            stat, p = float(res.statistic), float(res.pvalue)
         rbc = (r_plus - r_minus) / (r_plus + r_minus)
         rows.append([str(wide.columns[i]), str(wide.columns[j]), int(nz.size),
-                     int(d.size - nz.size), float(res.statistic), float(res.pvalue), rbc])
+                     int(d.size - nz.size), stat, p, rbc])
     p_adj = adjust_p([r[5] for r in rows], padjust)
     return [WilcoxonComparison(*r[:6], p_adj=pa, rank_biserial=r[6],
                                significant=bool(pa < alpha))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from study.commands import print_help_action
 from study.errors import UserError
-from study.registry import TASK_NAMES
+from study.registry import task_choice, task_names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,15 +16,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "task and view (world, ego), save them with a checksum and print held-out accuracy.")
     csub = p.add_subparsers(dest="classifiers_command", metavar="ACTION")
     tp = csub.add_parser("train", help="train (or retrain) classifiers and print held-out accuracy")
-    tp.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
+    tp.add_argument("--task", default="all", help=f"one of {', '.join(task_names())}, or all (default all)")
     tp.add_argument("--out", default="checkpoints/classifiers",
                     help="folder for <task>_<view>.pt (default checkpoints/classifiers)")
     tp.add_argument("--seed", type=int, default=0, help="random seed of renders and training (default 0)")
     tp.add_argument("--quiet", action="store_true", help="print only the accuracy table, not the epoch losses")
     tp.set_defaults(func=run)
     p.set_defaults(func=print_help_action(p))
-
-
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,14 +37,12 @@ def run(args: argparse.Namespace) -> int:
     )
     from study.outputs import check_output_dir
 
-    if args.task != "all" and args.task not in TASK_NAMES:
-        raise UserError(f"--task {args.task!r} is not a task; use one of {', '.join(TASK_NAMES)} or all")
+    tasks = task_choice(args.task)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a folder for the classifier checkpoints")
     check_output_dir(out, "--out")
     torch.set_num_threads(1)  # the instrument is small; leave the other cores to training jobs
-    tasks = TASK_NAMES if args.task == "all" else (args.task,)
     for task in tasks:  # before any training: never overwrite a file that is not a classifier of ours
         for view in VIEWS:
             path = checkpoint_path(task, view, out)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from study.errors import UserError
 from study.outputs import check_output_dir
-from study.registry import TASK_NAMES
+from study.registry import TASKS
 from study.session.protocol.checks import MAX_SEED
 
 
@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="collect a random-action dataset from the robot's side",
                        description="Roll out random robot actions in a MuJoCo task and save the "
                        "frames, poses, dialogue and ground-truth beliefs (compressed, with a manifest).")
-    p.add_argument("--task", required=True, choices=TASK_NAMES, help="which task")
+    p.add_argument("--task", required=True, choices=TASKS, help="which task")
     p.add_argument("--episodes", type=int, default=None,
                    help="number of episodes (default: the size of the task's pilot preset)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

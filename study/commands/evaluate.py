@@ -9,14 +9,14 @@ from pathlib import Path
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the `evaluate` sub-command."""
     from leapt.config import METHODS
-    from study.registry import task_names
+    from study.registry import TASKS_OR_ALL
 
     p = sub.add_parser("evaluate", help="score the methods on test episodes (robot belief, visual PT, belief PT)",
                        description="Run test episodes under the paper's test conditions, score every method's "
                        "samples with the task classifiers against the Bayes-rational truth (KL, N samples, "
                        "eps=1e-3), write results.csv, summary.md, meta.json and the figures results_*.png.")
-    p.add_argument("--task", default="all", choices=[*task_names(), "all"],
-                   help="task to evaluate (default all: the project's three tasks)")
+    p.add_argument("--task", default="all", choices=TASKS_OR_ALL,
+                   help="task to evaluate (default all: every registered task, the project's three)")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS),
                    help="methods to evaluate (default all four)")
     p.add_argument("--episodes", type=int, default=24, help="test episodes per task (default 24)")
@@ -81,12 +81,13 @@ def check_outputs(out: Path, figures: Path | None, force: bool = False) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print the summary table."""
     from study.errors import UserError
-    from study.evaluation.run import TASKS, EvalConfig, evaluate
+    from study.evaluation.run import EvalConfig, evaluate
+    from study.registry import task_choice
 
     if args.episodes < 1 or args.particles < 1:
         raise UserError("--episodes and --particles must be at least 1")
     check_outputs(Path(args.out), Path(args.figures) if args.figures else None, args.force)
-    tasks = TASKS if args.task == "all" else (args.task,)
+    tasks = task_choice(args.task)
     cfg = EvalConfig(tasks=tasks, methods=tuple(args.methods), episodes=args.episodes, particles=args.particles,
                      seed=args.seed, out=Path(args.out), figures=Path(args.figures) if args.figures else None,
                      checkpoints=Path(args.models), progress=not args.no_progress,

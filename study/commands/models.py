@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from study.commands import print_help_action, table_row
 from study.errors import UserError
-from study.registry import TASK_NAMES
+from study.registry import task_choice, task_names
+
+if TYPE_CHECKING:  # torch: imported where the work is done
+    from study.instrument.classifiers import Classifier
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ep = msub.add_parser("export", help="convert checkpoints/<task>/*.pt and checkpoints/classifiers/ into --out")
     ep.add_argument("--from", dest="src", default="checkpoints", help="training folder (default checkpoints)")
     ep.add_argument("--out", default="models/pilot", help="shipped folder to write (default models/pilot)")
-    ep.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
+    ep.add_argument("--task", default="all", help=f"one of {', '.join(task_names())}, or all (default all)")
     ep.add_argument("--data", default=None,
                     help="dataset folder of the task trained on (default <from>/../data/<task>; one task only)")
     ep.add_argument("--dtype", default="bfloat16", choices=("bfloat16", "float32"),
@@ -31,15 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ep.set_defaults(func=export)
     vp = msub.add_parser("verify", help="load every model of a folder, check it, and re-compute its held-out figures")
     vp.add_argument("--models", default="models/pilot", help="shipped folder (default models/pilot)")
-    vp.add_argument("--task", default="all", help=f"one of {', '.join(TASK_NAMES)}, or all (default all)")
+    vp.add_argument("--task", default="all", help=f"one of {', '.join(task_names())}, or all (default all)")
     vp.set_defaults(func=verify)
     p.set_defaults(func=print_help_action(p))
-
-
-def _tasks(value: str) -> tuple[str, ...]:
-    if value != "all" and value not in TASK_NAMES:
-        raise UserError(f"--task {value!r} is not a task; use one of {', '.join(TASK_NAMES)} or all")
-    return TASK_NAMES if value == "all" else (value,)
 
 
 def export(args: argparse.Namespace) -> int:
@@ -49,7 +47,7 @@ def export(args: argparse.Namespace) -> int:
     from study.trained.export import export_task
 
     torch.set_num_threads(1)
-    tasks = _tasks(args.task)
+    tasks = task_choice(args.task)
     if args.data is not None and len(tasks) > 1:
         raise UserError("--data names one task's dataset; pass --task too")
     only = tuple(n.strip() for n in args.only.split(",") if n.strip()) if args.only is not None else None
@@ -99,7 +97,7 @@ def verify(args: argparse.Namespace) -> int:
         raise UserError(f"{folder}: no shipped models here; run `make models` (or `leapt-study models export`)")
     problems: list[str] = []
     print(verify_row(*(h for h, _ in VERIFY_COLUMNS)))
-    for task in _tasks(args.task):
+    for task in task_choice(args.task):
         _verify_task(folder, task, problems)
     print(f"(a figure agrees when |now - sidecar| <= {shipped.RTOL:g} x max(1, |sidecar|); a classifier's "
           f"accuracy on fresh renders may fall {shipped.ACCURACY_TOLERANCE:g} below its sidecar's)")
@@ -142,7 +140,7 @@ def _verify_task(folder: Path, task: str, problems: list[str]) -> None:
                          "LOW" if low else "ok"))
 
 
-def classifier_check(folder: Path, task: str, view: str, clf) -> tuple[float, float]:
+def classifier_check(folder: Path, task: str, view: str, clf: Classifier) -> tuple[float, float]:
     """(accuracy on the first renders of the classifier's held-out stream, the sidecar's accuracy)."""
     from study.instrument.classifiers import evaluate_accuracy, render_set
     from study.trained import shipped

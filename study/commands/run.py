@@ -18,8 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "the tidy results table and the report. Re-running resumes: finished participants are skipped.")
     p.add_argument("protocol", help="protocol TOML file, e.g. protocols/pilot.toml")
     p.add_argument("--out", default=None, help="recordings folder (default recordings/<study id>)")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
-                   help="participants run in parallel processes (default: 2 or the CPU count if smaller)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="participants run in parallel processes (default: 2 or the CPU count if smaller; "
+                   "1 when a participant takes part in a browser, whose page only this process serves)")
     p.add_argument("--fresh", action="store_true", help="discard an earlier session in the folder and start over")
     p.add_argument("--no-report", action="store_true", help="do not write the report at the end")
     p.add_argument("--seed", type=int, default=None,
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from study.session.protocol.checks import MAX_SEED
     from study.session.protocol.schema import check_schema
 
-    if not 1 <= args.jobs <= 256:
+    if args.jobs is not None and not 1 <= args.jobs <= 256:
         raise UserError(f"--jobs must be within 1..256, got {args.jobs}")
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise UserError(f"--seed must be within 0..{MAX_SEED}, got {args.seed}")
@@ -98,7 +99,9 @@ def _run(args: argparse.Namespace) -> Path:
     elif args.viewer:
         stream, _proc = spawn_viewer()  # its own process group: the window stays open after the run
         print(f"streaming live to the Rerun viewer at {stream}")
+    web = any(spec.kind == "web" for spec in protocol.participants)
+    jobs = args.jobs if args.jobs is not None else 1 if web else min(2, os.cpu_count() or 1)
     # the session prints `report: ...` itself when it writes one
-    return run_study(protocol, args.out, jobs=args.jobs, fresh=args.fresh, report=not args.no_report,
+    return run_study(protocol, args.out, jobs=jobs, fresh=args.fresh, report=not args.no_report,
                      seed=args.seed, checkpoints=args.models, stream=stream, executor=args.executor,
                      address=args.address)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from study.commands import text_table
-from study.registry import TASK_NAMES
+from study.registry import TASKS_OR_ALL, task_names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     lp = tsub.add_parser("list", help="list the tasks with their cameras, vocabularies and actions")
     lp.set_defaults(func=run_list)
     pp = tsub.add_parser("preview", help="write a contact sheet of one episode")
-    pp.add_argument("--task", required=True, choices=(*TASK_NAMES, "all"), help="which task, or all")
+    pp.add_argument("--task", required=True, choices=TASKS_OR_ALL, help="which task, or all")
     pp.add_argument("--out", default=None,
                     help="PNG to write (default docs/img/preview_<task>.png); with --task all, a folder")
     pp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -32,14 +32,15 @@ def run_list(args: argparse.Namespace) -> int:
 
     from study.tasks import CAMERAS, task_class
 
-    classes = [task_class(name) for name in TASK_NAMES]
+    listed = task_names()
+    classes = [task_class(name) for name in listed]
     print(text_table(
         ("task", "name", "T", "study task", "hidden label", "classes", "queries", "answers", "robot actions"),
         [(n, c.display_name, c.T, "yes" if c.study_task else "no", c.label_name, len(c.label_classes),
-          len(c.vocab.queries), len(c.vocab.answers), len(c.robot_actions)) for n, c in zip(TASK_NAMES, classes, strict=True)],
+          len(c.vocab.queries), len(c.vocab.answers), len(c.robot_actions)) for n, c in zip(listed, classes, strict=True)],
         right=(2, 5, 6, 7, 8)))
     print(f"\nEvery task renders the cameras {', '.join(CAMERAS)}.")
-    for name, cls in zip(TASK_NAMES, classes, strict=True):
+    for name, cls in zip(listed, classes, strict=True):
         print(f"\n{name}")
         for what, values in (("classes", cls.label_classes), ("queries", cls.vocab.queries),
                              ("answers", cls.vocab.answers), ("robot actions", cls.robot_actions)):
@@ -60,8 +61,8 @@ def run_preview(args: argparse.Namespace) -> int:
 
     if args.task == "all":
         folder = check_output_dir(Path(args.out or "docs/img"), "--out")
-        paths = {task: target(task, folder / f"preview_{task}.png") for task in TASK_NAMES}
-        for task in TASK_NAMES:
+        paths = {task: target(task, folder / f"preview_{task}.png") for task in task_names()}
+        for task in paths:
             print(f"wrote {write_preview(task, paths[task], args.seed)}")
         return 0
     path = target(args.task, Path(args.out or f"docs/img/preview_{args.task}.png"))

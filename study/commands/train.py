@@ -7,6 +7,7 @@ from pathlib import Path
 
 from leapt import methods
 from study.errors import UserError
+from study.registry import TASKS
 
 METHOD_CHOICES = methods.Names(lambda: ("all", *methods.TRAINABLE))
 
@@ -19,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "on whole-episode batches with held-out validation episodes. Checkpoints go to "
         "<out>/<method>.pt and a run resumes from its last checkpoint.",
     )
-    p.add_argument("--task", required=True, help="which task (fetch_tool, table_assembly, false_belief)")
+    p.add_argument("--task", required=True, help=f"which task ({', '.join(TASKS)})")
     p.add_argument("--method", default="all", choices=METHOD_CHOICES,
                    help="which model to train; 'all' = the four methods and d_chi (default all)")
     p.add_argument("--preset", default="pilot", choices=("pilot", "paper"),
@@ -56,10 +57,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--epochs must be positive, got {args.epochs}")
     if args.threads:
         torch.set_num_threads(args.threads)
-    from study.tasks import task_names
-
-    if args.task not in task_names():
-        raise UserError(f"--task {args.task!r} is not a task; use one of {', '.join(task_names())}")
+    if args.task not in TASKS:
+        raise UserError(f"--task {args.task!r} is not a task; use one of {', '.join(TASKS)}")
     data = Path(args.data) if args.data else Path("data") / args.task
     out = Path(args.out) if args.out else Path("checkpoints") / args.task
     methods = [*METHODS, "perspective"] if args.method == "all" else [args.method]

@@ -1,1 +1,2 @@
-"""The evaluation: test plans, targets, classifiers (the instrument), metrics and figures."""
+"""The evaluation: test plans, the exact truths, one episode's measures, metrics, targets and
+figures (the classifiers it reads with are the instrument, `study.instrument`)."""

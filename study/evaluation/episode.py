@@ -39,7 +39,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -53,8 +53,8 @@ from study.evaluation.truths import (
     hypothesis_truths,
     targets,
 )
-from study.tasks import task_names
-from study.tasks.base import TestPlan
+from study.tasks import seed_key
+from study.tasks.base import Task, TestPlan, Truth
 
 KL_MEASURES = ("robot_belief", "visual_pt", "belief_pt")
 EXTRA_KL = ("belief_pt_true", "belief_pt_cond")
@@ -71,11 +71,11 @@ class MethodLike(Protocol):
 
     def reset(self, seed: int | None = None) -> None: ...
 
-    def observe(self, step: dict, human: dict | None = None) -> Any: ...
+    def observe(self, step: dict, human: dict | None = None) -> dict: ...
 
     def sample_world(self, n: int | None = None) -> dict: ...
 
-    def predict_human_view(self, pose: Any, n: int | None = None) -> dict: ...
+    def predict_human_view(self, pose: np.ndarray, n: int | None = None) -> dict: ...
 
     def predict_human_belief(self, n: int | None = None) -> dict: ...
 
@@ -112,7 +112,7 @@ def _latents(lb: MethodLike) -> np.ndarray | None:
 Row = Callable[[str, int, str, float], None]  # row(method, t, measure, value): one row of the episode
 
 
-def evaluate_episode(task: Any, scratch: Any, plan: TestPlan, episode: int, methods: dict[str, MethodLike],
+def evaluate_episode(task: Task, scratch: Task, plan: TestPlan, episode: int, methods: dict[str, MethodLike],
                      classifiers: dict[str, ClassifierLike], n: int, seed: int, keep_latents: bool = False,
                      keep_sheet: bool = False, human_inputs: str = "task") -> EpisodeOutput:
     """All measures of one test episode for every method (each method reset with its own seed)."""
@@ -127,9 +127,10 @@ def evaluate_episode(task: Any, scratch: Any, plan: TestPlan, episode: int, meth
                          "episode": episode, "step": t, "measure": measure, "value": float(value)})
 
     _reference_rows(row, records, hyps, classifiers, k, n)
+    key = seed_key(name)
     for i, (m, lb) in enumerate(methods.items()):
         t0 = time.perf_counter()
-        lb.reset(seed=int(np.random.SeedSequence([seed, task_names().index(name), episode, i]).generate_state(1)[0]))
+        lb.reset(seed=int(np.random.SeedSequence([seed, key, episode, i]).generate_state(1)[0]))
         for t, (rec, hyp) in enumerate(zip(records, hyps, strict=True)):
             robot, views_img, belief_img, human = _sample(task, lb, rec, classifiers, n, human_inputs)
             _score(row, task, m, t, rec.step.truth, hyp, classifiers, robot, views_img, human, k)
@@ -165,7 +166,7 @@ def _reference_rows(row: Row, records: list[Record], hyps: list[Hyp], classifier
             row(INSTRUMENT, t, "ego_accuracy", float(classifiers["ego"].predict(rec.step.images["human"][None])[0] == tr.label))
 
 
-def _sample(task: Any, lb: MethodLike, rec: Record, classifiers: dict[str, ClassifierLike], n: int,
+def _sample(task: Task, lb: MethodLike, rec: Record, classifiers: dict[str, ClassifierLike], n: int,
             human_inputs: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Feed the step to the method; its robot-belief labels, human-view images, human-belief images
     and human-belief labels."""
@@ -179,7 +180,7 @@ def _sample(task: Any, lb: MethodLike, rec: Record, classifiers: dict[str, Class
     return robot, views_img, belief_img, human
 
 
-def _score(row: Row, task: Any, m: str, t: int, tr: Any, hyp: Hyp, classifiers: dict[str, ClassifierLike],
+def _score(row: Row, task: Task, m: str, t: int, tr: Truth, hyp: Hyp, classifiers: dict[str, ClassifierLike],
            robot: np.ndarray, views_img: np.ndarray, human: np.ndarray, k: int) -> None:
     """The rows of method `m` at step `t`: KLs, diagnostics, conditional KL and False-Belief accuracy."""
     tg = targets(hyp, k)

@@ -1,17 +1,25 @@
-"""The evaluation's figures: KL per step, False-Belief accuracy, the latents' PCA and the sample sheet."""
+"""The evaluation's figures: KL per step, False-Belief accuracy, the latents' PCA and the sample sheet
+(the last two of the task that declares them, `Task.evaluation_figures`)."""
 
 from __future__ import annotations
 
 from collections import ChainMap
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from study import names
 from study.evaluation.episode import KL_MEASURES, LIMIT
 from study.tasks import task_names
+from study.tasks.types import EvaluationFigures
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+Latents = dict[str, list[tuple[int, int, np.ndarray]]]  # method -> (episode, t, [N, D]) of the figure task
+Sheet = dict[str, list[dict]]  # method -> per step: the true view, predicted views and beliefs
 
 #: per method (live views of the method registry) and the exact sampler: label and colour
 LABELS: Mapping[str, str] = ChainMap({LIMIT: "exact sampler (N)"}, names.METHOD_DISPLAY)
@@ -29,9 +37,10 @@ def _ci(values: np.ndarray) -> tuple[float, float]:
     return float(v.mean()), float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size))
 
 
-def write_figures(rows: list[dict], latents: dict, sheet: dict, out: Path, methods: tuple[str, ...]) -> list[Path]:
+def write_figures(rows: list[dict], latents: Latents, sheet: Sheet, out: Path, methods: tuple[str, ...],
+                  figures: EvaluationFigures | None = None) -> list[Path]:
     """results_kl.png, results_false_belief.png, results_pca.png and results_samples.png (those the
-    rows allow)."""
+    rows allow; the last two where a task's `figures` and its latents or sheet are given)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,14 +50,14 @@ def write_figures(rows: list[dict], latents: dict, sheet: dict, out: Path, metho
     written = [kl_figure(df, out / "results_kl.png", methods)]
     if (df.measure == "fb_accuracy").any():
         written.append(fb_figure(df, out / "results_false_belief.png", methods))
-    if latents:
-        written.append(pca_figure(latents, out / "results_pca.png", methods))
+    if latents and figures is not None:
+        written.append(pca_figure(latents, out / "results_pca.png", methods, figures))
     if sheet:
         written.append(sample_sheet(sheet, out / "results_samples.png", methods))
     return written
 
 
-def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
+def kl_figure(df: pd.DataFrame, path: Path, methods: tuple[str, ...]) -> Path:
     """The paper's figure: rows robot belief / visual PT / belief PT, columns tasks, a line per method."""
     import matplotlib.pyplot as plt
 
@@ -88,7 +97,7 @@ def kl_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
     return path
 
 
-def fb_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
+def fb_figure(df: pd.DataFrame, path: Path, methods: tuple[str, ...]) -> Path:
     """False-Belief accuracy of the predicted human belief at the last step, not switched vs switched."""
     import matplotlib.pyplot as plt
 
@@ -121,39 +130,43 @@ def fb_figure(df: Any, path: Path, methods: tuple[str, ...]) -> Path:
     return path
 
 
-INFO = {1: "nothing", 2: "colour", 3: "colour + type"}
+#: the PCA's colours, one per level of information in the task's order (then around again)
+LEVEL_COLOURS = ("tab:gray", "tab:orange", "tab:purple", "tab:green", "tab:brown", "tab:pink", "tab:olive")
 
 
-def pca_figure(latents: dict, path: Path, methods: tuple[str, ...], per_episode: int = 20) -> Path:
-    """2-D PCA of the human-belief latents in Fetch-Tool, coloured by the information given."""
+def pca_figure(latents: Latents, path: Path, methods: tuple[str, ...], figures: EvaluationFigures,
+               per_episode: int = 20) -> Path:
+    """2-D PCA of the figure task's human-belief latents, coloured by the information given by
+    each step (`figures.levels`)."""
     import matplotlib.pyplot as plt
 
+    levels = figures.levels
     ms = [m for m in methods if m in latents]
     fig, axes = plt.subplots(1, len(ms), figsize=(3.6 * len(ms), 3.6), squeeze=False)
-    colours = {1: "tab:gray", 2: "tab:orange", 3: "tab:purple"}
+    colours = {t: LEVEL_COLOURS[i % len(LEVEL_COLOURS)] for i, t in enumerate(levels)}
     for j, m in enumerate(ms):
-        pts = [(t, z[:per_episode]) for _, t, z in latents[m] if t in INFO]
+        pts = [(t, z[:per_episode]) for _, t, z in latents[m] if t in levels]
         x = np.concatenate([z for _, z in pts])
         tt = np.concatenate([np.full(len(z), t) for t, z in pts])
         xc = x - x.mean(0)
         _, _, vt = np.linalg.svd(xc, full_matrices=False)
         y = xc @ vt[:2].T
         ax = axes[0][j]
-        for t in INFO:
+        for t in levels:
             sel = tt == t
-            ax.scatter(y[sel, 0], y[sel, 1], s=5, alpha=0.5, color=colours[t], label=INFO[t])
+            ax.scatter(y[sel, 0], y[sel, 1], s=5, alpha=0.5, color=colours[t], label=levels[t])
         ax.set_title(LABELS.get(m, m), fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
     axes[0][0].legend(fontsize=7, markerscale=2)
-    fig.suptitle("Fetch-Tool: PCA of the simulated human's belief latents, by information given")
+    fig.suptitle(figures.title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def sample_sheet(sheet: dict, path: Path, methods: tuple[str, ...]) -> Path:
+def sample_sheet(sheet: Sheet, path: Path, methods: tuple[str, ...]) -> Path:
     """Per method and step: the human's true view, 10 predicted human views, 10 decoded human beliefs."""
     import cv2
 

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from study.tasks import task_class, task_names
-from study.tasks.base import TestPlan
+from study.tasks import seed_key, task_class
+from study.tasks.base import Step, Task, TestPlan
 
 
 def block_size(task_name: str) -> int:
@@ -30,13 +29,11 @@ def whole_blocks(task_name: str, episodes: int) -> int:
 
 def episode_plan(task_name: str, episode: int, seed: int) -> TestPlan:
     """The paper's test condition for `episode`: cell ``episode % n`` of block ``episode // n`` in
-    that block's seeded order (n = the task's block size)."""
-    if task_name not in task_names():
-        raise ValueError(f"unknown task {task_name!r}; expected one of {list(task_names())}")
+    that block's seeded order (n = the task's block size), seeded by the task's own key."""
     cls = task_class(task_name)
     cells = cls.test_block()
     block, position = divmod(episode, len(cells))
-    key = 1000 + task_names().index(task_name)
+    key = 1000 + seed_key(task_name)
     order = np.random.default_rng(np.random.SeedSequence([seed, key, 7919, block])).permutation(len(cells))
     reset_seed = int(np.random.SeedSequence([seed, key, episode]).generate_state(1)[0])
     return cls.test_plan(cells[int(order[position])], reset_seed)
@@ -46,14 +43,14 @@ def episode_plan(task_name: str, episode: int, seed: int) -> TestPlan:
 class Record:
     """A step of the real episode and what the robot did next."""
 
-    step: Any
+    step: Step
     arrays: dict
     action: str | None = None
     query: str | None = None
     answer: str | None = None
 
 
-def run_world(task: Any, plan: TestPlan) -> list[Record]:
+def run_world(task: Task, plan: TestPlan) -> list[Record]:
     """Play the test episode with honest answers (the methods only watch); returns its steps."""
     step = task.reset(plan.reset_seed, **plan.options)
     records = [Record(step, task.step_arrays(step))]

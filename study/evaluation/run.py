@@ -8,29 +8,34 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from leapt.live import LiveBelief
+from leapt.methods import Names
 from study import names, results
 from study.evaluation import metrics
 from study.evaluation.episode import INSTRUMENT, LIMIT, ClassifierLike, MethodLike, evaluate_episode
 from study.evaluation.figures import write_figures
 from study.evaluation.plans import block_size, episode_plan, whole_blocks
 from study.evaluation.targets import targets_markdown
-from study.tasks import TASK_NAMES, make_task
+from study.tasks import Task, make_task, task_class, task_names
+from study.tasks.types import EvaluationFigures
 from study.trained.store import check_folder, load_classifier, load_module, load_task_models
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 METHODS = names.METHODS
-TASKS = TASK_NAMES  # the project's tasks (the default of an evaluation)
+TASKS = Names(task_names)  # every registered task, read at each use (the default of an evaluation)
 FIELDS = results.EVALUATION_FIELDS
 #: the test plans' version in meta.json: whole blocks of hidden states, each in a seeded order
 PLAN_VERSION = "balanced-blocks"
 
-MethodFactory = Callable[[str, Any], dict[str, MethodLike]]  # (task name, task) -> {method: object}
+MethodFactory = Callable[[str, Task], dict[str, MethodLike]]  # (task name, task) -> {method: object}
 ClassifierFactory = Callable[[str], dict[str, ClassifierLike]]  # task name -> {"world": c, "ego": c}
 
 
@@ -38,7 +43,8 @@ ClassifierFactory = Callable[[str], dict[str, ClassifierLike]]  # task name -> {
 class EvalConfig:
     """Settings of one evaluation run."""
 
-    tasks: tuple[str, ...] = TASKS
+    #: default: every task registered when the run is configured (the project's three)
+    tasks: tuple[str, ...] = field(default_factory=task_names)
     methods: tuple[str, ...] = METHODS
     episodes: int = 24
     particles: int = 100
@@ -49,8 +55,6 @@ class EvalConfig:
     #: where the methods' world models come from when not `checkpoints` (e.g. one training seed's
     #: raw folder); d_chi and the classifiers always come from `checkpoints`
     world_models: Path | None = None
-    figure_task: str = "fetch_tool"  # the task of the paper's PCA figure and qualitative sample sheet
-    sheet_hidden: str = "brown_table"  # the hidden state of the sheet's episode (its first episode)
     progress: bool = True
     #: belief-PT human streams: "dialogue" (the task's rule, with the dialogue; default), "silent"
     #: (the task's rule, no dialogue) or "shared" (every robot input, the task's rule ignored)
@@ -61,7 +65,7 @@ class EvalConfig:
 def live_methods(cfg: EvalConfig) -> MethodFactory:
     """Factory of `LiveBelief` objects for the trained checkpoints (N particles each)."""
 
-    def make(task_name: str, task: Any) -> dict[str, MethodLike]:
+    def make(task_name: str, task: Task) -> dict[str, MethodLike]:
 
         times = checkpoint_times(EvalConfig(tasks=(task_name,), checkpoints=cfg.checkpoints))[task_name]
         specs = task.modality_specs()
@@ -112,11 +116,55 @@ def _progress(it: Iterator | range, total: int, desc: str, on: bool):
     return tqdm(it, total=total, desc=desc, unit="episode")
 
 
+def figure_task(tasks: tuple[str, ...]) -> str | None:
+    """The task of the PCA figure and the sample sheet: the first of `tasks` that declares them
+    (`Task.evaluation_figures`); None where none does."""
+    return next((t for t in tasks if task_class(t).evaluation_figures is not None), None)
+
+
+@dataclass
+class Collected:
+    """What the run gathers over the tasks besides the rows: the figure task's latents (method ->
+    (episode, t, [N, D])) and sample sheet, and each method's seconds per episode."""
+
+    rows: list[dict] = field(default_factory=list)
+    latents: dict[str, list[tuple[int, int, np.ndarray]]] = field(default_factory=dict)
+    sheet: dict[str, list[dict]] = field(default_factory=dict)
+    seconds: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+
+
+def evaluate_task(cfg: EvalConfig, task_name: str, n_episodes: int, method_factory: MethodFactory,
+                  classifier_factory: ClassifierFactory, figures: EvaluationFigures | None,
+                  into: Collected) -> None:
+    """One task's test episodes, added to `into`; `figures`: this is the figure task (its latents
+    are kept, and the first episode of the sheet's hidden state goes on the sample sheet)."""
+    task, scratch = make_task(task_name), make_task(task_name)
+    try:
+        methods = method_factory(task_name, task)
+        clfs = classifier_factory(task_name)
+        sheet_done = False
+        for e in _progress(range(n_episodes), n_episodes, task_name, cfg.progress):
+            plan = episode_plan(task_name, e, cfg.seed)
+            on_sheet = figures is not None and not sheet_done and plan.hidden == figures.sheet_hidden
+            sheet_done |= on_sheet
+            res = evaluate_episode(task, scratch, plan, e, methods, clfs, cfg.particles, cfg.seed,
+                                   keep_latents=figures is not None, keep_sheet=on_sheet,
+                                   human_inputs=cfg.human_inputs)
+            into.rows += res.rows
+            for m, zs in res.latents.items():
+                into.latents.setdefault(m, []).extend((e, t, z) for t, z in zs)
+            into.sheet.update(res.sheet)
+            for m, sec in res.seconds.items():
+                into.seconds.setdefault(task_name, {}).setdefault(m, []).append(sec)
+    finally:
+        task.close()
+        scratch.close()
+
+
 def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
              classifier_factory: ClassifierFactory | None = None) -> dict:
     """Run every task's test episodes, write results.csv, summary.md, meta.json and the figures."""
     import torch
-
 
     torch.set_num_threads(1)
     method_factory = method_factory or live_methods(cfg)
@@ -124,37 +172,17 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     episodes_per_task = rounded_episodes(cfg)
-    rows: list[dict] = []
-    latents: dict[str, list[tuple[int, int, np.ndarray]]] = {}
-    sheet: dict = {}
-    seconds: dict[str, dict[str, list[float]]] = {}
+    shown = figure_task(cfg.tasks)
+    figures = task_class(shown).evaluation_figures if shown else None
+    got = Collected()
     for task_name in cfg.tasks:
-        task, scratch = make_task(task_name), make_task(task_name)
-        try:
-            methods = method_factory(task_name, task)
-            clfs = classifier_factory(task_name)
-            n_episodes = episodes_per_task[task_name]
-            sheet_done = False
-            for e in _progress(range(n_episodes), n_episodes, task_name, cfg.progress):
-                plan = episode_plan(task_name, e, cfg.seed)
-                on_sheet = task_name == cfg.figure_task and not sheet_done and plan.hidden == cfg.sheet_hidden
-                sheet_done |= on_sheet
-                res = evaluate_episode(task, scratch, plan, e, methods, clfs, cfg.particles, cfg.seed,
-                                       keep_latents=task_name == cfg.figure_task, keep_sheet=on_sheet,
-                                       human_inputs=cfg.human_inputs)
-                rows += res.rows
-                for m, zs in res.latents.items():
-                    latents.setdefault(m, []).extend((e, t, z) for t, z in zs)
-                sheet.update(res.sheet)
-                for m, s in res.seconds.items():
-                    seconds.setdefault(task_name, {}).setdefault(m, []).append(s)
-        finally:
-            task.close()
-            scratch.close()
+        evaluate_task(cfg, task_name, episodes_per_task[task_name], method_factory, classifier_factory,
+                      figures if task_name == shown else None, got)
+    rows = got.rows
     write_csv(rows, out / "results.csv")
     fig_dir = Path(cfg.figures) if cfg.figures else out
     fig_dir.mkdir(parents=True, exist_ok=True)
-    written = write_figures(rows, latents, sheet, fig_dir, cfg.methods)
+    written = write_figures(rows, got.latents, got.sheet, fig_dir, cfg.methods, figures)
     summary = summary_markdown(rows, cfg)
     (out / "summary.md").write_text(summary, encoding="utf-8")
     meta = {"tasks": list(cfg.tasks), "methods": list(cfg.methods), "episodes": cfg.episodes,
@@ -164,7 +192,7 @@ def evaluate(cfg: EvalConfig, method_factory: MethodFactory | None = None,
             "checkpoints": str(cfg.checkpoints),
             "world_models": str(cfg.world_models) if cfg.world_models is not None else None,
             "checkpoints_loaded": getattr(method_factory, "loaded", {}),
-            "seconds_per_episode": {t: {m: float(np.mean(v)) for m, v in d.items()} for t, d in seconds.items()},
+            "seconds_per_episode": {t: {m: float(np.mean(v)) for m, v in d.items()} for t, d in got.seconds.items()},
             "figures": [str(p) for p in written]}
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return {"rows": rows, "csv": out / "results.csv", "figures": written, "summary": summary, "meta": meta}
@@ -236,7 +264,7 @@ def summary_markdown(rows: list[dict], cfg: EvalConfig) -> str:
     return "\n".join(lines)
 
 
-def _md(df: Any) -> str:
+def _md(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     out = ["| " + " | ".join(str(c) for c in cols) + " |", "|" + " --- |" * len(cols)]
     for r in df.itertuples(index=False):

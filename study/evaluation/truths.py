@@ -4,13 +4,12 @@ weight of each, and the marginal and conditional targets (and scores) built from
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from study.evaluation import metrics
 from study.evaluation.plans import Record
-from study.tasks.base import TestPlan
+from study.tasks.base import Task, TestPlan, Truth
 
 
 @dataclass
@@ -23,7 +22,7 @@ class Hyp:
     weights: np.ndarray  # [H], p_R(h)
 
 
-def hypothesis_truths(scratch: Any, plan: TestPlan, records: list[Record]) -> list[Hyp]:
+def hypothesis_truths(scratch: Task, plan: TestPlan, records: list[Record]) -> list[Hyp]:
     """Replay the episode under every hidden hypothesis; the robot's weight of each per step."""
     per_h = []
     for h in plan.hypotheses:
@@ -44,7 +43,7 @@ def hypothesis_truths(scratch: Any, plan: TestPlan, records: list[Record]) -> li
     return out
 
 
-def robot_weights(task_name: str, truth: Any, labels: np.ndarray) -> np.ndarray:
+def robot_weights(task_name: str, truth: Truth, labels: np.ndarray) -> np.ndarray:
     """p_R(h): the robot's exact belief over the hypotheses (tools / hole positions / drill box):
     the task's finer-grained belief where it has one (`Truth.fine["robot"]`, one weight per
     hypothesis), else the label belief shared among the hypotheses of each label."""

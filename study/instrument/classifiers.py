@@ -28,7 +28,7 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 from leapt.nets import version_key
 from leapt.train import content_checksum, load_error
 from study.outputs import atomic_write
-from study.tasks import Task, make_task, task_class, task_names
+from study.tasks import Task, make_task, seed_key, task_class, task_names
 
 VIEWS = ("world", "ego")
 FORMAT_VERSION = 2  # 2: the weights' checksum is leapt.train.content_checksum, as for every model
@@ -59,9 +59,9 @@ def render_set(task_name: str, view: str, n_per_class: int, seed: int,
                task: Task | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A class-balanced render set: images (N, 64, 64, 3) uint8 and labels (N,) int64."""
     check_task_view(task_name, view)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, seed_key(task_name), VIEWS.index(view)]))
     own = task is None
     task = task or make_task(task_name)
-    rng = np.random.default_rng(np.random.SeedSequence([seed, task_names().index(task_name), VIEWS.index(view)]))
     images, labels = [], []
     try:
         for _ in range(n_per_class):

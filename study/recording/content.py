@@ -10,11 +10,14 @@ where lossless PNG keeps a third).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, TypedDict
 
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:  # type only: the recording sits below the session package (docs/ARCHITECTURE.md)
+    from study.session.query_policy import Decision
 
 MAX_VIEWS = 8  # views per mosaic: 8 x 64x64x3 per method and step keeps files small
 VIEWS_JPEG_QUALITY = 90
@@ -62,7 +65,15 @@ def classes_markdown(classes: Sequence[str]) -> str:
     return f"bars from the left:\n\n| bar | class |\n| ---: | --- |\n{rows}"
 
 
-def _md(text: Any) -> str:
+class DialogEntry(TypedDict):
+    """One exchange as the participant saw it (`study.recording.writer.dialog_entry`)."""
+
+    query: str  # the question's text
+    answer: str  # the answer's label
+    response_time_s: float | None
+
+
+def _md(text: object) -> str:
     """`text` with the characters markdown would read as markup escaped."""
     out = str(text)
     for ch in "\\*_`[]|<>#":
@@ -73,7 +84,8 @@ def _md(text: Any) -> str:
 class DialogueDocument:
     """One task's transcript of the current episode, as markdown: each exchange is the robot's
     question, then the participant's answer, then the step and response time. Episodes are
-    numbered from 1 (the recording's data index stays 0-based)."""
+    numbered from 1 (the recording's data index stays 0-based); a negative index is a task's
+    practice episode, headed as one."""
 
     def __init__(self) -> None:
         self.episode = 0
@@ -83,13 +95,13 @@ class DialogueDocument:
         """A new episode (`episode`: the 0-based index of the results): an empty transcript."""
         self.episode, self.lines = int(episode) + 1, []
 
-    def exchange(self, t: int, dialog: Mapping[str, Any]) -> None:
+    def exchange(self, t: int, dialog: DialogEntry) -> None:
         """The robot asked ``dialog["query"]`` at step `t` and the participant answered."""
         rt = dialog.get("response_time_s")
         when = f"step {t}" + ("" if rt is None else f", {float(rt):.2f} s")
         self.lines.append(f"- {_md(dialog.get('query', ''))} → **{_md(dialog.get('answer', ''))}** ({when})")
 
-    def decision(self, t: int, decision: Any) -> None:
+    def decision(self, t: int, decision: Decision) -> None:
         """What an information-gain robot weighed before step `t`, and what it chose."""
         gains = ", ".join(f"{_md(q)} {g:.2f}" for q, g in decision.gains.items())
         choice = f"asks {_md(decision.query)}" if decision.query != "none" else "asks nothing"
@@ -99,4 +111,5 @@ class DialogueDocument:
     def markdown(self) -> str:
         """The transcript so far."""
         body = "\n".join(self.lines) if self.lines else "*no question yet*"
-        return f"**Episode {self.episode}**\n\n{body}"
+        title = "Practice episode" if self.episode <= 0 else f"Episode {self.episode}"
+        return f"**{title}**\n\n{body}"

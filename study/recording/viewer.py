@@ -15,7 +15,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from study.recording.verify import (
     read_properties,
     rerun_executable,
 )
+
+if TYPE_CHECKING:  # experimental in rerun 0.41, imported where a viewer is driven
+    from rerun.experimental import ViewerClient
 
 LOOPBACK = "127.0.0.1"  # every viewer and server this project starts binds here only
 
@@ -73,7 +76,7 @@ def viewer_check(path: str | Path, *, screenshot_dir: str | Path | None = None, 
     return reports
 
 
-def _open_loaded(client: Any, path: Path, wait_s: float = 60.0) -> str:
+def _open_loaded(client: ViewerClient, path: Path, wait_s: float = 60.0) -> str:
     """Open `path` in the viewer, wait until it has finished loading, return its store id."""
     store = client.open(str(path)).store_ids[0]
     deadline = time.monotonic() + wait_s
@@ -82,7 +85,7 @@ def _open_loaded(client: Any, path: Path, wait_s: float = 60.0) -> str:
     return store
 
 
-def _check_tab(client: Any, store: str, blueprint: Blueprint, task: str, step: int,
+def _check_tab(client: ViewerClient, store: str, blueprint: Blueprint, task: str, step: int,
                screenshot_dir: str | Path | None, settle_s: float) -> dict[str, list[str]]:
     """Show `task`'s tab at `step`, first with every view's contents emptied (the reference: what
     the view draws with nothing in it), then as recorded; view name -> its problems."""
@@ -158,7 +161,7 @@ def _emptied(blueprint: Blueprint, views: list[str]) -> Blueprint:
     return out
 
 
-def _views_pixels(client: Any, view_ids: list[str]) -> dict[str, np.ndarray | None]:
+def _views_pixels(client: ViewerClient, view_ids: list[str]) -> dict[str, np.ndarray | None]:
     """Each view's pixels (see `_view_pixels`), asked for all at once: the viewer answers every
     pending screenshot from the next frame it paints (a frame is ~1 s on lavapipe)."""
     from concurrent.futures import ThreadPoolExecutor
@@ -167,7 +170,7 @@ def _views_pixels(client: Any, view_ids: list[str]) -> dict[str, np.ndarray | No
         return dict(zip(view_ids, pool.map(lambda v: _view_pixels(client, v), view_ids), strict=True))
 
 
-def _view_pixels(client: Any, view_id: str) -> np.ndarray | None:
+def _view_pixels(client: ViewerClient, view_id: str) -> np.ndarray | None:
     """The view's rectangle as the viewer painted it (BGR), None when it is not on screen."""
     import cv2
 

@@ -16,7 +16,7 @@ import time
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -24,7 +24,15 @@ import rerun as rr
 from study import names
 from study.errors import UserError
 from study.recording.blueprint import _blueprint
-from study.recording.content import MAX_VIEWS, DialogueDocument, classes_markdown, jpeg, mosaic, png
+from study.recording.content import (
+    MAX_VIEWS,
+    DialogEntry,
+    DialogueDocument,
+    classes_markdown,
+    jpeg,
+    mosaic,
+    png,
+)
 from study.recording.layout import (
     APPLICATION_ID,
     BELIEFS,
@@ -33,6 +41,10 @@ from study.recording.layout import (
     TIMELINE_TIME,
 )
 from study.recording.verify import RecordingError, compact_recording
+from study.tasks.types import Step
+
+if TYPE_CHECKING:  # type only: the recording sits below the session package (docs/ARCHITECTURE.md)
+    from study.session.query_policy import Decision
 
 __all__ = ["MAX_VIEWS", "SessionRecording", "dialog_entry", "method_colour", "mosaic", "recording_id"]
 
@@ -51,12 +63,12 @@ def recording_id(study: str, participant: str) -> str:
     return str(uuid.uuid5(uuid.NAMESPACE_URL, f"leapt-study/{study}/{participant}"))
 
 
-def dialog_entry(query_text: str, answer_label: str, response_time_s: float | None) -> dict:
+def dialog_entry(query_text: str, answer_label: str, response_time_s: float | None) -> DialogEntry:
     """The `dialog` argument of :meth:`SessionRecording.log_step` (texts as the person saw them)."""
-    return {"query": query_text, "answer": answer_label, "response_time_s": response_time_s}
+    return DialogEntry(query=query_text, answer=answer_label, response_time_s=response_time_s)
 
 
-def _shape(geom: Mapping[str, Any]) -> Any:
+def _shape(geom: Mapping[str, Any]) -> rr.Boxes3D | rr.Ellipsoids3D | rr.Capsules3D | rr.Cylinders3D:
     """The Rerun archetype of one snapshot geom, in the geom's own frame."""
     size, colour = np.asarray(geom["size"], float), np.round(np.asarray(geom["rgba"]) * 255).astype(np.uint8)
     kind = geom["type"]
@@ -201,10 +213,10 @@ class SessionRecording:
                 rec.log(ent, rr.Transform3D(translation=c["pos"], quaternion=c["quat"]))
                 self._pose_keys[ent] = pose
 
-    def log_step(self, task_name: str, episode: int, step: Any, snapshot: Mapping[str, Any],
-                 methods: Mapping[str, Mapping[str, Any]], kl: Mapping[str, Mapping[str, float]],
-                 dialog: Mapping[str, Any] | None, *, session_time: float | None = None,
-                 decision: Any = None) -> int:
+    def log_step(self, task_name: str, episode: int, step: Step, snapshot: Mapping[str, Any],
+                 methods: Mapping[str, Mapping[str, np.ndarray | None]], kl: Mapping[str, Mapping[str, float]],
+                 dialog: DialogEntry | None, *, session_time: float | None = None,
+                 decision: Decision | None = None) -> int:
         """Log one task step at the next global `step`; returns that step number.
 
         `step` is a `study.tasks.Step`, `snapshot` its :func:`study.tasks.snapshot.scene_snapshot`.
@@ -257,7 +269,7 @@ class SessionRecording:
         self._set_time(*self._last_step[task])
         self.rec.log(f"/{task}/metrics/kl", rr.Clear(recursive=True))
 
-    def _log_images(self, task: str, step: Any, methods: Mapping[str, Mapping[str, Any]]) -> None:
+    def _log_images(self, task: str, step: Step, methods: Mapping[str, Mapping[str, np.ndarray | None]]) -> None:
         """The task cameras (PNG, once each: the 3D view shows the same entity in its frustum) and
         each method's mosaic of sampled human views (JPEG)."""
         p = f"/{task}"
@@ -269,8 +281,8 @@ class SessionRecording:
                 self.rec.log(f"{p}/methods/{m}/human_view",
                              rr.EncodedImage(contents=jpeg(mosaic(views, self.max_views)), media_type="image/jpeg"))
 
-    def _log_dialogue(self, task: str, episode: int, t: int, dialog: Mapping[str, Any] | None,
-                      decision: Any) -> None:
+    def _log_dialogue(self, task: str, episode: int, t: int, dialog: DialogEntry | None,
+                      decision: Decision | None) -> None:
         """The episode's transcript so far, whenever it changes (at the episode's start and at every
         exchange): question first, then the answer, never cut off (a text document wraps)."""
         doc = self._dialogue.setdefault(task, DialogueDocument())
@@ -287,7 +299,7 @@ class SessionRecording:
         if changed:
             self.rec.log(f"/{task}/dialog", rr.TextDocument(doc.markdown(), media_type="text/markdown"))
 
-    def _log_gains(self, task_name: str, decision: Any) -> None:
+    def _log_gains(self, task_name: str, decision: Decision) -> None:
         """The gain of every candidate query as a bar chart (the queries' names beside it, once)."""
         p, rec = f"/{task_name}", self.rec
         queries = list(decision.gains)

@@ -13,7 +13,9 @@ from typing import Any
 
 from participants.base import Participant
 from study import results
+from study.tasks.base import Task
 from study.tasks.robot import RobotPolicy
+from study.tasks.types import Step
 
 
 def session_episode_seed(seed: int, episode: int) -> int:
@@ -25,14 +27,14 @@ def session_episode_seed(seed: int, episode: int) -> int:
 class DialogueStep:
     """One step of an episode and the exchange that led to it (none at the reset step)."""
 
-    step: Any  # study.tasks.Step
+    step: Step
     query: str | None  # None at reset; "none" when the robot asked nothing
     action: str | None
     response_time: float | None
     honest_answer: str | None
 
 
-def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
+def dialogue_steps(task: Task, policy: RobotPolicy, participant: Participant, episode: int,
                    seed: int, options: dict[str, Any] | None = None) -> Iterator[DialogueStep]:
     """The steps of one episode of ``task`` (reset with ``seed`` and the task's reset ``options``,
     e.g. the human's pose), the reset step first.
@@ -55,6 +57,7 @@ def dialogue_steps(task: Any, policy: RobotPolicy, participant: Participant, epi
             response = participant.answer(prompt)
             answer, rt, honest = response.symbol, response.response_time, prompt.honest_answer
         step = task.step(action, query=query, answer=answer)
+        participant.robot_did(action, step.done)  # a live participant is told what the robot did
         yield DialogueStep(step, query, action, rt, honest)
 
 
@@ -76,7 +79,7 @@ def trial_columns(d: DialogueStep, fmt: Callable[[float], str] = repr) -> dict[s
     return {"step": str(d.step.t), **talk, "agree": str(talk["answer"] == talk["honest_answer"])}
 
 
-def run_dialogue_episode(task: Any, policy: RobotPolicy, participant: Participant, episode: int,
+def run_dialogue_episode(task: Task, policy: RobotPolicy, participant: Participant, episode: int,
                          seed: int) -> list[dict]:
     """Run one episode of ``task`` (reset with ``seed``); rows as in :data:`study.results.DIALOGUE_LOG_FIELDS`.
 
@@ -93,7 +96,7 @@ def write_rows(path: str | os.PathLike[str], rows: Iterable[dict]) -> None:
     results.append_rows(path, rows, results.DIALOGUE_LOG_FIELDS)
 
 
-def run_episodes(task: Any, policy: RobotPolicy, participant: Participant, seeds: list[int],
+def run_episodes(task: Task, policy: RobotPolicy, participant: Participant, seeds: list[int],
                  csv_path: str | os.PathLike[str] | None = None) -> list[dict]:
     """Episodes 0..len(seeds)-1 of one participant; each finished episode's rows are appended to
     ``csv_path`` (when given) before the next begins."""

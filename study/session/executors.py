@@ -5,9 +5,11 @@ With Ray each participant is one Ray task (`num_cpus=1`, retried `MAX_RETRIES` t
 worker or node is lost). Nothing needs a shared filesystem:
 
 - the driver puts the validated protocol and the bytes of the model files it needs into the object
-  store once; the first worker on a machine writes the files to a private per-user cache folder
-  there (`models_cache()`, one folder per study digest), and each worker process loads them once
-  and keeps them for the next participants it runs (study.session.loaded_models caches them per process);
+  store once (a worker runs that `Protocol` object, as a pool worker runs the one its
+  `study.session.levels.Job` carries: no worker reads the protocol file); the first worker on a
+  machine writes the files to a private per-user cache folder there (`models_cache()`, one folder
+  per study digest), and each worker process loads them once and keeps them for the next
+  participants it runs (study.session.loaded_models caches them per process);
 - a task gets only small arguments: the participant's index, its key logs (bytes) and the rows an
   interrupted earlier run already wrote for it, which the worker must reproduce exactly;
 - the worker runs the participant with the same code as the local pool
@@ -33,13 +35,19 @@ import sys
 import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypedDict
+
+from tqdm import tqdm
 
 from study import outputs
 from study.errors import UserError
 from study.session import levels
 from study.session.loaded_models import model_paths
 from study.session.protocol.load import Protocol
+
+if TYPE_CHECKING:  # Ray is optional, imported only when this executor is used
+    from ray import ObjectRef
 
 EXECUTORS = ("local", "ray")
 INSTALL_HINT = "pip install -e '.[cluster]'"
@@ -122,6 +130,24 @@ class RayJob:
     stored_trials: bytes | None = None  # its exchanges so far (parts/<id>.trials.csv), kept with the rows
 
 
+class WorkerResult(TypedDict):
+    """What a Ray worker returns for one participant: its summary and the bytes of its files."""
+
+    summary: dict
+    part: bytes  # parts/<id>.csv
+    trials: bytes  # parts/<id>.trials.csv
+    done: bytes  # parts/<id>.done
+    recording: bytes | None  # <id>.rrd; None: the protocol records nothing (record = "none")
+    recording_sha256: str | None
+
+
+class Shared(TypedDict):
+    """The study's state every Ray worker fetches once from the object store."""
+
+    protocol: Protocol
+    models: dict[str, bytes]  # model file bytes by path relative to the models folder
+
+
 # ---- the worker side ---------------------------------------------------------------------------
 _SHARED: dict[str, tuple[Protocol, Path]] = {}  # per worker process: digest -> (protocol, models dir)
 
@@ -134,7 +160,7 @@ def models_cache() -> Path:
     return root
 
 
-def _shared(digest: str, ref: list) -> tuple[Protocol, Path]:
+def _shared(digest: str, ref: list[ObjectRef[Shared]]) -> tuple[Protocol, Path]:
     """The study's protocol and a local copy of its model files, fetched from the object store
     once per worker process (`ref` is a one-element list so that Ray does not fetch the object
     for every task); the files are written once per machine, atomically (a folder renamed into
@@ -142,7 +168,7 @@ def _shared(digest: str, ref: list) -> tuple[Protocol, Path]:
     if digest not in _SHARED:
         import ray
 
-        shared = ray.get(ref[0])
+        shared: Shared = ray.get(ref[0])
         final = models_cache() / digest
         if not final.is_dir():
             tmp = Path(tempfile.mkdtemp(prefix=f".{digest[:12]}-", dir=final.parent))
@@ -168,7 +194,7 @@ def _maybe_fail_once(participant: str) -> None:
         os._exit(1)
 
 
-def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
+def ray_participant(job: RayJob, ref: list[ObjectRef[Shared]], digest: str) -> WorkerResult:
     """Run one participant on a Ray worker, in a temporary folder; returns its summary, the bytes
     of its rows (`parts/<id>.csv`), of its `.done` marker and of its verified recording."""
 
@@ -192,8 +218,8 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
             (out / "parts" / f"{spec.id}.csv").write_bytes(job.stored_part)
         if job.stored_trials is not None:
             (out / "parts" / f"{spec.id}.trials.csv").write_bytes(job.stored_trials)
-        summary = levels.run_guarded(levels.Job(str(protocol.path), str(out), job.index, str(models),
-                                                   job.seed, job.stream, job.bf16), protocol=protocol)
+        summary = levels.run_guarded(levels.Job(protocol, str(out), job.index, str(models), job.seed, job.stream,
+                                                job.bf16))
         rrd = out / f"{spec.id}.rrd"
         recording = rrd.read_bytes() if protocol.record != "none" else None
         return {"summary": summary, "part": (out / "parts" / f"{spec.id}.csv").read_bytes(),
@@ -203,7 +229,7 @@ def ray_participant(job: RayJob, ref: list, digest: str) -> dict[str, Any]:
 
 
 # ---- the driver side ---------------------------------------------------------------------------
-def import_ray(address: str | None) -> Any:
+def import_ray(address: str | None) -> ModuleType:
     """Import Ray; for a cluster on this machine's loopback, first keep Ray from replacing
     127.0.0.1 by the machine's network address."""
     require_ray()
@@ -228,7 +254,7 @@ def driver_address(address: str | None) -> str:
     return "127.0.0.1"
 
 
-def connect(ray: Any, address: str | None, cpus: int) -> bool:
+def connect(ray: ModuleType, address: str | None, cpus: int) -> bool:
     """Start a local loopback cluster of `cpus` CPUs (address None) or connect to the one at
     `address`; returns whether this call did (and so must shut it down). Already connected: no-op."""
     if ray.is_initialized():
@@ -256,7 +282,7 @@ def connect(ray: Any, address: str | None, cpus: int) -> bool:
     return True
 
 
-def _result(ray: Any, ref: Any, participant: str) -> dict[str, Any]:
+def _result(ray: ModuleType, ref: ObjectRef[WorkerResult], participant: str) -> WorkerResult:
     """A task's result; a participant's UserError stays one sentence, a lost worker beyond its
     retries becomes one."""
     from ray import exceptions as rex
@@ -276,7 +302,7 @@ def _result(ray: Any, ref: Any, participant: str) -> dict[str, Any]:
                         "again to resume") from None
 
 
-def write_participant(out: Path, participant: str, result: dict[str, Any]) -> None:
+def write_participant(out: Path, participant: str, result: WorkerResult) -> None:
     """Write what a worker returned with the session's atomic writes: the recording, the rows,
     then the `.done` marker (a kill in between leaves the participant unfinished, to be rerun)."""
     rrd, part, done = out / f"{participant}.rrd", out / "parts" / f"{participant}.csv", out / "parts" / f"{participant}.done"
@@ -295,19 +321,19 @@ def write_participant(out: Path, participant: str, result: dict[str, Any]) -> No
     outputs.atomic_write(done, result["done"])
 
 
-def run_on_ray(protocol: Protocol, out: Path, jobs: int, todo: list[Any], checkpoints: str,
-               address: str | None, bar: Any) -> list[dict]:
+def run_on_ray(protocol: Protocol, out: Path, jobs: int, todo: list[levels.Job], checkpoints: str,
+               address: str | None, bar: tqdm) -> list[dict]:
     """Run the participants of `todo` (the session's unfinished `study.session.levels.Job`s, chosen by
     the parent) as Ray tasks; write each one's files as it finishes and count it on `bar`.
     Returns their summaries."""
     ray = import_ray(address)
     started = connect(ray, address, jobs)
-    pending: dict[Any, str] = {}
+    pending: dict[ObjectRef[WorkerResult], str] = {}
     summaries: list[dict] = []
     try:
         files = model_files(Path(checkpoints), protocol)
         digest = bundle_digest(protocol, files)
-        shared = ray.put({"protocol": protocol, "models": files})
+        shared = ray.put(Shared(protocol=protocol, models=files))
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(ray_participant)
         for job in todo:
             spec = protocol.participants[job.index]

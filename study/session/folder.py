@@ -15,8 +15,8 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from enum import Enum
 from pathlib import Path
-from typing import Any
 
 from leapt.nets import native_bf16
 from leapt.train import code_version
@@ -25,10 +25,10 @@ from study.errors import Stopped, UserError
 from study.manifest import FILE as MANIFEST
 from study.manifest import ParticipantEntry, SessionManifest
 from study.names import display
+from study.session.design import manifest_entries
 from study.session.integrity import check_parts, check_same_config, protocol_difference, refusal
 from study.session.loaded_models import check_models, model_file_checksums
 from study.session.protocol.load import Protocol, id_problem
-from study.session.query_policy import manifest_entries
 from study.tasks import study_task_names
 
 SESSION_FILES = ("results.csv", "trials.csv", "trials.json", "timing.json", "report.md", "report.html")
@@ -106,17 +106,28 @@ def remove_unfinished(protocol: Protocol, out: Path) -> None:
 @contextmanager
 def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
     """Ctrl-C (SIGINT) and SIGTERM stop the session cleanly: workers are stopped, temporary
-    files removed, finished participants kept, and one sentence says how to resume."""
-    def on_term(signum: int, frame: object) -> None:
+    files removed, finished participants kept, and one sentence says how to resume.
+
+    The handlers note the signal: one that lands inside a C call can reach us wrapped in another
+    exception (ctypes turns it into an `ArgumentError` while converting an argument, e.g. in EGL's
+    make_current), which is still this stop, not a crash."""
+    received: list[int] = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        received.append(signum)
         raise Stopped("stopped", signum)
 
     main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    # a SIGINT the process was started to ignore (nohup, a background job) stays ignored
+    stops = [sig for sig in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(sig) is not signal.SIG_IGN]
+    previous = {sig: signal.signal(sig, on_signal) for sig in stops} if main else {}
     resumed = (out / MANIFEST).is_file()
     try:
         yield
-    except KeyboardInterrupt as err:
-        signum = getattr(err, "signum", signal.SIGINT)
+    except BaseException as err:
+        if not isinstance(err, KeyboardInterrupt) and not received:
+            raise
+        signum = received[0] if received else getattr(err, "signum", signal.SIGINT)
         remove_unfinished(protocol, out)
         if not resumed and not (out / MANIFEST).is_file():  # stopped while the models were checked
             raise Stopped(f"stopped by {signal.Signals(signum).name} before the session started: nothing was "
@@ -126,8 +137,8 @@ def clean_stop(protocol: Protocol, out: Path) -> Iterator[None]:
                       f"participant(s) finished and kept in {out}; run the same command again to resume",
                       signum) from None
     finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _manifest(protocol: Protocol, checksums: dict, files: dict, seed: int | None) -> SessionManifest:
@@ -149,11 +160,14 @@ def _manifest(protocol: Protocol, checksums: dict, files: dict, seed: int | None
     )
 
 
-_UNREAD = object()
+class _Unread(Enum):
+    """`prepare`'s default for `old`: the caller has not read the folder's manifest yet."""
+
+    UNREAD = "unread"
 
 
 def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Path = Path("models/pilot"),
-            old: Any = _UNREAD, seed: int | None = None) -> bool:
+            old: dict | None | _Unread = _Unread.UNREAD, seed: int | None = None) -> bool:
     """Check the models (before touching the output folder), then the folder, and write the
     session manifest; a resume must compute as the session it resumes did (else one sentence,
     before anything changes). Nothing is trained here. Returns whether the live beliefs autocast
@@ -161,7 +175,7 @@ def prepare(protocol: Protocol, out: Path, fresh: bool = False, checkpoints: Pat
     it reproduces the rows it already wrote). `old`: what `check_out_folder` returned, when the
     caller has checked the folder already; `seed`: the --seed override."""
     checksums = check_models(protocol, checkpoints)
-    if old is _UNREAD:
+    if old is _Unread.UNREAD:
         old = check_out_folder(protocol, out, fresh)
     manifest = _manifest(protocol, checksums, model_file_checksums(protocol, checkpoints), seed)
     if old is not None and not fresh:

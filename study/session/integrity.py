@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 from study import outputs
 from study.errors import UserError
@@ -32,7 +31,7 @@ WAY_OUT = ("resuming would mix two configurations in one results.csv, so nothing
            "pass --fresh to start over or choose a new --out")
 
 
-def _short(sha: Any) -> str:
+def _short(sha: object) -> str:
     return sha[:12] if isinstance(sha, str) else "none"
 
 

@@ -19,7 +19,6 @@ import time
 from contextlib import closing, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -27,21 +26,25 @@ import torch
 from leapt.live import LiveBelief
 from leapt.nets import native_bf16
 from leapt.train import code_version
+from participants.base import Participant
 from participants.keylog import KeyLogError
 from participants.replay import ReplayParticipant
 from study import outputs, results
 from study.errors import UserError
 from study.evaluation import metrics
+from study.instrument.classifiers import Classifier
 from study.recording.verify import verify_recording
 from study.recording.writer import SessionRecording, dialog_entry
+from study.session.design import TaskDesign
 from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns, trial_columns
-from study.session.enrolment import make_participant
+from study.session.enrolment import make_participant, practice_plan
 from study.session.integrity import write_marker
 from study.session.loaded_models import classifier, task_models
-from study.session.protocol.load import Protocol, load_protocol
-from study.session.query_policy import TaskDesign
+from study.session.protocol.load import EpisodePlan, ParticipantSpec, Protocol
 from study.tasks import make_task
+from study.tasks.base import Task
 from study.tasks.snapshot import scene_snapshot
+from study.tasks.types import Truth
 
 STEP_SECONDS = 1.0  # simulated time the robot takes per step, on top of the participant's answer
 _fmt = results.format_value
@@ -49,9 +52,10 @@ _fmt = results.format_value
 
 @dataclass
 class Job:
-    """What a worker process needs to run one participant (picklable)."""
+    """What a worker process needs to run one participant (picklable): the protocol as the parent
+    validated it (a worker never reads the protocol file again), where to write, whom to run."""
 
-    protocol_path: str
+    protocol: Protocol
     out: str
     index: int
     checkpoints: str = "models/pilot"  # the models folder (shipped format or a raw checkpoints/ folder)
@@ -74,14 +78,16 @@ class Run:
     written: list[tuple] = field(default_factory=list)
 
     @property
-    def spec(self) -> Any:
+    def spec(self) -> ParticipantSpec:
         return self.protocol.participants[self.job.index]
 
-    def base(self, task: str) -> dict[str, Any]:
+    def base(self, task: str) -> dict[str, str]:
         return {"study": self.protocol.study, "participant": self.spec.id, "task": task}
 
 
-def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict | None = None) -> tuple[dict, dict]:
+def measure_step(lives: dict[str, LiveBelief], arrays: dict[str, np.ndarray], truth: Truth, clf: Classifier,
+                 views: int, human: dict[str, np.ndarray] | None = None
+                 ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, float]]]:
     """Update every method's belief with one step and score it.
 
     Returns, per method, what the recording shows (belief histograms and sampled human views) and
@@ -106,8 +112,8 @@ def measure_step(lives: dict, arrays: dict, truth, clf, views: int, human: dict 
 
 
 # ---- the levels ----------------------------------------------------------------------------------
-def run_step(run: Run, task: Any, lives: dict, clf: Any, design: TaskDesign, plan: Any,
-             d: DialogueStep) -> tuple[list[dict], dict]:
+def run_step(run: Run, task: Task, lives: dict[str, LiveBelief], clf: Classifier, design: TaskDesign,
+             plan: EpisodePlan, d: DialogueStep) -> tuple[list[dict], dict[str, dict[str, float]]]:
     """One step: score every method, log the step to the recording; its rows and the values."""
     step, protocol = d.step, run.protocol
     decision = design.track(d)
@@ -130,25 +136,26 @@ def run_step(run: Run, task: Any, lives: dict, clf: Any, design: TaskDesign, pla
     return rows, values
 
 
-def run_episode(run: Run, task: Any, participant: Any, lives: dict, clf: Any, design: TaskDesign, plan: Any) -> None:
+def run_episode(run: Run, task: Task, participant: Participant, lives: dict[str, LiveBelief], clf: Classifier,
+                design: TaskDesign, plan: EpisodePlan) -> None:
     """One episode: reset the methods' sampling seeds, run its steps, add its rows to the table
     (or check that they reproduce the rows an interrupted run wrote)."""
     study_seed = run.protocol.seed if run.job.seed is None else run.job.seed
     policy = design.policy(plan)
     for i, lb in enumerate(lives.values()):
-        lb.reset(seed=int(np.random.SeedSequence([study_seed, run.spec.seed, plan.episode, i]).generate_state(1)[0]))
+        # plan.episode % 2**32: the practice episode (-1) seeds as 2**32 - 1, every other as itself
+        lb.reset(seed=int(np.random.SeedSequence([study_seed, run.spec.seed, plan.episode % 2**32, i]).generate_state(1)[0]))
     rows: list[dict] = []
     trials: list[dict] = []
-    step, values = None, {}
+    values: dict[str, dict[str, float]] = {}
     for d in dialogue_steps(task, policy, participant, plan.prompt_episode, plan.seed, options=design.reset_options(plan)):
         step_rows, values = run_step(run, task, lives, clf, design, plan, d)
         rows += step_rows
         trials += [trial_row(run, task.name, plan, talk)] if (talk := trial_columns(d, _fmt)) else []
-        step = d.step
-    rows += design.episode_rows(plan, run.base(task.name), step, values, _fmt)
+    rows += design.episode_rows(plan, run.base(task.name), d.step, values, _fmt)  # d: the episode's last step
     key = (task.name, plan.episode)
     try:
-        if run.table.add(key, rows):
+        if not getattr(plan, "practice", False) and run.table.add(key, rows):  # practice: trials.csv only
             run.written.append(key)
         run.trials.add(key, trials)
     except ValueError:
@@ -157,7 +164,7 @@ def run_episode(run: Run, task: Any, participant: Any, lives: dict, clf: Any, de
                         "start the study afresh with --fresh") from None
 
 
-def trial_row(run: Run, task: str, plan: Any, talk: dict[str, str]) -> dict[str, Any]:
+def trial_row(run: Run, task: str, plan: EpisodePlan, talk: dict[str, str]) -> dict[str, str | int]:
     """One row of trials.csv (study.results.TRIAL_FIELDS): the exchange and where it happened.
     Practice is what the episode's plan says (False where the protocol marks no practice)."""
     return {**run.base(task), "condition": plan.condition.id, "human_pose": plan.pose or "default",
@@ -172,17 +179,17 @@ def run_task(run: Run, task_name: str) -> None:
     with closing(make_task(task_name)) as task:
         models = task_models(task, tuple(protocol.methods), job.checkpoints)
         clf = classifier(task_name, "world", job.checkpoints)
-        participant = make_participant(protocol, run.spec, task_name)
+        participant = make_participant(protocol, run.spec, task_name, task, Path(job.out))
         # bf16 autocast where the CPU has it natively (1.5x faster live steps with AMX, slower
         # emulated); deterministic on one thread either way, and named in session.json
         bf16 = native_bf16() if job.bf16 is None else job.bf16
         lives = {m: LiveBelief(models.models[m], models.perspective, n=protocol.particles, bf16=bf16,
                                **task.stream_rules())
                  for m in protocol.methods}
-        # the query design (study.session.query_policy): policy conditions x episodes, the human's
+        # the query design (study.session.design): policy conditions x episodes, the human's
         # pose; without one: the task's scripted policy over the protocol's episodes, as always
         design = TaskDesign(protocol, task, lives, clf, lambda: classifier(task_name, "ego", job.checkpoints))
-        for plan in protocol.episode_plan(job.index, task_name):
+        for plan in [*practice_plan(protocol, job.index, task_name), *protocol.episode_plan(job.index, task_name)]:
             run_episode(run, task, participant, lives, clf, design, plan)
         if isinstance(participant, ReplayParticipant):
             participant.assert_consumed(protocol.episodes_per_task)
@@ -201,13 +208,13 @@ def _open_recording(protocol: Protocol, job: Job, out: Path, order: list[str]) -
     return rec
 
 
-def run_participant(job: Job, progress: bool = False, protocol: Protocol | None = None) -> dict:
+def run_participant(job: Job, progress: bool = False) -> dict:
     """Run one participant end to end; returns a summary (rows written, seconds, rerun cost).
 
-    `protocol`, when given, is used instead of loading `job.protocol_path` (a Ray worker gets the
-    validated protocol from the driver and has no copy of its file)."""
+    It reads `job.protocol`, never the protocol file: a pool worker, a Ray worker (which has no copy
+    of the file) and the parent itself run the protocol exactly as the parent validated it."""
     torch.set_num_threads(1)
-    protocol = protocol if protocol is not None else load_protocol(job.protocol_path)
+    protocol = job.protocol
     spec = protocol.participants[job.index]
     out = Path(job.out)
     parts = out / "parts"
@@ -217,7 +224,7 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
     if done_path.exists():
         return {"participant": spec.id, "skipped": True}
     if not all(outputs.is_within(p, out) for p in (part_path, trials_path, done_path, out / f"{spec.id}.rrd")):
-        raise UserError(f"{job.protocol_path}: participant id {spec.id!r} would write outside {out}; fix the id")
+        raise UserError(f"{protocol.path}: participant id {spec.id!r} would write outside {out}; fix the id")
     fields = results.session_fields(protocol.query_design)
     order = protocol.task_order(job.index)
     t_start = time.perf_counter()
@@ -238,25 +245,25 @@ def run_participant(job: Job, progress: bool = False, protocol: Protocol | None 
             "seconds": time.perf_counter() - t_start, "rerun_seconds": run.rerun_s}
 
 
-_OPEN: dict[Path, object] = {}  # recordings of the participant running in this process
+_OPEN: dict[Path, SessionRecording] = {}  # recordings of the participant running in this process
 
 
-def run_guarded(job: Job, protocol: Protocol | None = None) -> dict:
+def run_guarded(job: Job) -> dict:
     """`run_participant`, and on any failure or stop: close and remove its unfinished recording
     (a rerun rebuilds it; no partial .rrd is left as if complete), turn a full disk and a key log
     that diverges into one-sentence UserErrors (picklable, for worker processes)."""
     try:
-        return run_participant(job, protocol=protocol)
+        return run_participant(job)
     except BaseException as err:
         for path, rec in list(_OPEN.items()):
             with suppress(Exception):  # the file is removed anyway
-                rec.close()  # type: ignore[attr-defined]
+                rec.close()
             Path(path).unlink(missing_ok=True)
             _OPEN.pop(path, None)
         if isinstance(err, KeyLogError):
             raise UserError(f"{err}; re-record it with `leapt-study record` or fix the protocol") from None
         if isinstance(err, OSError) and err.errno in outputs.DISK_FULL:
-            spec = (protocol or load_protocol(job.protocol_path)).participants[job.index]
+            spec = job.protocol.participants[job.index]
             where = err.filename or Path(job.out) / f"{spec.id}.rrd"
             raise outputs.write_error(where, err) from None
         raise

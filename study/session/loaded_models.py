@@ -10,16 +10,17 @@ from __future__ import annotations
 
 from contextlib import closing
 from pathlib import Path
-from typing import Any
 
+from study.instrument.classifiers import Classifier
+from study.session.design import needs_ego_classifier
 from study.session.protocol.load import Protocol
-from study.session.query_policy import needs_ego_classifier
 from study.tasks import make_task
+from study.tasks.base import Task
 from study.trained import shipped
 from study.trained.store import TaskModels, load_classifier, load_task_models
 
 _MODELS: dict[tuple, TaskModels] = {}
-_CLASSIFIERS: dict[tuple, Any] = {}
+_CLASSIFIERS: dict[tuple, Classifier] = {}
 
 
 def _fingerprint(checkpoints: str | Path) -> tuple:
@@ -32,7 +33,7 @@ def _fingerprint(checkpoints: str | Path) -> tuple:
                         for p in root.rglob("*") if p.is_file() for st in (p.stat(),)))
 
 
-def task_models(task: Any, methods: tuple[str, ...], checkpoints: str | Path, preset: str | None = None) -> TaskModels:
+def task_models(task: Task, methods: tuple[str, ...], checkpoints: str | Path, preset: str | None = None) -> TaskModels:
     """The methods and d_chi of `task` (an instance: its modalities) from `checkpoints`, loaded on
     first use in this process; a one-sentence UserError for a missing or stale model."""
     key = (task.name, tuple(methods), str(checkpoints), _fingerprint(checkpoints))
@@ -41,7 +42,7 @@ def task_models(task: Any, methods: tuple[str, ...], checkpoints: str | Path, pr
     return _MODELS[key]
 
 
-def classifier(task: str, view: str, checkpoints: str | Path) -> Any:
+def classifier(task: str, view: str, checkpoints: str | Path) -> Classifier:
     """The evaluation classifier of `task`/`view`, loaded on first use in this process."""
     key = (task, view, str(checkpoints), _fingerprint(checkpoints))
     if key not in _CLASSIFIERS:

@@ -24,20 +24,28 @@ Where b and v come from (the policy's `belief` option):
   what the human sees, not the simulator's), clipped to [0, 1];
 - "bayes": b is the exact posterior `truth.robot_belief` and v the simulator's visibility
   `truth.visible["human"]` (the reference policy).
+
+A session's query design (the policy of each condition, the human's poses, the per-episode rows
+and what session.json records of it) is study.session.design.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from study import names
 from study.tasks import make_policy
+from study.tasks.base import Task
 from study.tasks.robot import CANNOT_SEE, NONE, NOTHING, RobotPolicy
+from study.tasks.types import Step
+from study.tasks.vocab import Vocab
+
+if TYPE_CHECKING:  # torch: the protocol loader imports this module and stays without it
+    from leapt.live import LiveBelief
+    from study.instrument.classifiers import Classifier
 
 #: The population means the scripted participants are drawn around
 #: (participants.scripted.ScriptedParams.individual); the robot does not know each person's own.
@@ -57,7 +65,7 @@ def entropy(p: np.ndarray) -> float:
     return float(-(p * np.log(p)).sum())
 
 
-def answer_model(vocab: Any, query: str, honest: list[str], error_rate: float,
+def answer_model(vocab: Vocab, query: str, honest: list[str], error_rate: float,
                  coarse_rate: float) -> tuple[list[str], np.ndarray]:
     """The scripted participants' answer model for a human who sees the hidden thing.
 
@@ -130,13 +138,13 @@ class Reading:
 class BeliefSource(Protocol):
     """Reads the robot's belief and the human's visibility at a step."""
 
-    def read(self, step: Any) -> Reading: ...
+    def read(self, step: Step) -> Reading: ...
 
 
 class BayesSource:
     """The exact reference: `truth.robot_belief` and the simulator's `truth.visible["human"]`."""
 
-    def read(self, step: Any) -> Reading:
+    def read(self, step: Step) -> Reading:
         return Reading(np.asarray(step.truth.robot_belief, dtype=np.float64), float(step.truth.visible["human"]))
 
 
@@ -144,10 +152,10 @@ class ModelSource:
     """A method's own samples: world-classifier labels of `sample_world` (the belief) and the
     kappa between them and the ego classifier's labels of `predict_human_view` at the human's pose."""
 
-    def __init__(self, live: Any, world_clf: Any, ego_clf: Any, k: int) -> None:
+    def __init__(self, live: LiveBelief, world_clf: Classifier, ego_clf: Classifier, k: int) -> None:
         self.live, self.world_clf, self.ego_clf, self.k = live, world_clf, ego_clf, k
 
-    def read(self, step: Any) -> Reading:
+    def read(self, step: Step) -> Reading:
         if self.live.t != step.t + 1:
             raise RuntimeError(f"the model belief has seen {self.live.t} steps, the policy acts on step {step.t}; "
                                "observe every step before the policy acts")
@@ -181,7 +189,7 @@ class InformationGainPolicy(RobotPolicy):
     (`Task.honest_answer_for`) and how it acts on a belief (`Task.decide`).
     """
 
-    def __init__(self, task: Any, source: BeliefSource, query_cost: float = DEFAULT_QUERY_COST,
+    def __init__(self, task: Task, source: BeliefSource, query_cost: float = DEFAULT_QUERY_COST,
                  error_rate: float = POPULATION_ERROR_RATE, coarse_rate: float = POPULATION_COARSE_RATE) -> None:
         if not math.isfinite(query_cost) or query_cost < 0:
             raise ValueError(f"query_cost must be a finite number >= 0, got {query_cost}")
@@ -208,7 +216,9 @@ class InformationGainPolicy(RobotPolicy):
         return {q: expected_gain(reading.belief, lik, reading.visibility, blind)
                 for q, (lik, blind) in self.models.items()}
 
-    def act(self, step: Any) -> tuple[str, str]:
+    def act(self, step: Step) -> tuple[str, str]:  # type: ignore[override]
+        """The action and query after `step`. Reads the whole `Step` (the belief source reads its
+        truth or the human's pose), not only the message that `RobotPolicy.act` is given."""
         if self.committed:
             self.last_decision = None
             return "idle", NONE
@@ -224,7 +234,7 @@ class InformationGainPolicy(RobotPolicy):
         return action, query
 
 
-def make_information_gain_policy(task: Any, source: BeliefSource, **params: Any) -> InformationGainPolicy:
+def make_information_gain_policy(task: Task, source: BeliefSource, **params: float) -> InformationGainPolicy:
     """The information-gain policy of `task` with its options (query_cost, error_rate, coarse_rate)."""
     unknown = sorted(set(params) - {"query_cost", "error_rate", "coarse_rate"})
     if unknown:
@@ -232,8 +242,8 @@ def make_information_gain_policy(task: Any, source: BeliefSource, **params: Any)
     return InformationGainPolicy(task, source, **params)
 
 
-def session_policy(task: Any, options: dict[str, Any], lives: dict[str, Any] | None = None,
-                   world_clf: Any = None, ego_clf: Any = None) -> RobotPolicy:
+def session_policy(task: Task, options: dict[str, Any], lives: dict[str, LiveBelief] | None = None,
+                   world_clf: Classifier | None = None, ego_clf: Classifier | None = None) -> RobotPolicy:
     """The robot policy of a session from its protocol options (`policy`, `belief`, `query_cost`,
     `order`); a method belief reads that method's LiveBelief in `lives` with both classifiers."""
     opts = dict(options)
@@ -258,7 +268,8 @@ def needs_ego(options: dict[str, Any]) -> bool:
 
 
 # ---- the episode measures --------------------------------------------------------------------
-def episode_measures(task: Any, exchanges: list[tuple[str | None, str | None, str]], final_state: dict) -> dict[str, float]:
+def episode_measures(task: Task | type[Task], exchanges: list[tuple[str | None, str | None, str]],
+                     final_state: dict) -> dict[str, float]:
     """Per-episode measures of the robot's behaviour in `task` from (query, action, answer received)
     per step (reset step first, its query and action None) and the final task state.
 
@@ -276,90 +287,3 @@ def episode_measures(task: Any, exchanges: list[tuple[str | None, str | None, st
             "useless_queries": float(sum(a in (NOTHING, CANNOT_SEE) for _, a in asked)),
             "steps_to_act": float(acts[0] if acts else task.T),
             "correct_action": float(bool(correct))}
-
-
-# ---- a session's query design ----------------------------------------------------------------
-ROBOT_ROW_METHOD = names.ROBOT_ROWS  # the `method` of rows that measure the robot's behaviour, not a belief
-
-
-class TaskDesign:
-    """The query design of one participant in one task: a policy per condition (built once, over
-    the task's LiveBeliefs), each episode's reset options, the extra columns and the episode rows."""
-
-    def __init__(self, protocol: Any, task: Any, lives: dict[str, Any], world_clf: Any,
-                 ego_classifier: Callable[[], Any] | None = None) -> None:
-        """`ego_classifier` gives the task's ego classifier, asked for only when a condition's
-        policy reads a method's visual perspective-taking (study.session.loaded_models caches it)."""
-        self.protocol, self.task, self.lives, self.world_clf = protocol, task, lives, world_clf
-        self.ego_classifier = ego_classifier
-        self._policies: dict[str, RobotPolicy] = {}
-        self._current: RobotPolicy | None = None
-        self.exchanges: list[tuple[str | None, str | None, str]] = []
-
-    def policy(self, plan: Any) -> RobotPolicy:
-        """The robot policy of `plan`'s condition (one object per condition, reset per episode)."""
-        cond = plan.condition
-        if cond.id not in self._policies:
-            options = dict(cond.options.get(self.task.name, {}))
-            ego = None
-            if needs_ego(options):
-                if self.ego_classifier is None:
-                    raise ValueError(f"condition {cond.id!r} reads a method's belief and needs the ego classifier")
-                ego = self.ego_classifier()
-            self._policies[cond.id] = session_policy(self.task, options, self.lives, self.world_clf, ego)
-        self.exchanges = []
-        self._current = self._policies[cond.id]
-        return self._current
-
-    def reset_options(self, plan: Any) -> dict[str, Any]:
-        """The task's reset options for `plan`'s human pose ({} for the default pose)."""
-        return dict(self.task.human_poses[plan.pose]) if plan.pose else {}
-
-    def columns(self, plan: Any) -> dict[str, str]:
-        """The extra columns of `plan`'s rows (none without a query design)."""
-        if not self.protocol.query_design:
-            return {}
-        return {"condition": plan.condition.id, "human_pose": plan.pose or "default"}
-
-    def track(self, d: Any) -> Decision | None:
-        """Note one dialogue step; returns the decision that led to it (None: scripted or reset)."""
-        self.exchanges.append((d.query, d.action, d.step.message))
-        policy = self._current
-        if d.query is None or not isinstance(policy, InformationGainPolicy) or policy.last_decision is None:
-            return None
-        return policy.last_decision if policy.last_decision.t == d.step.t - 1 else None
-
-    def episode_rows(self, plan: Any, base: dict[str, Any], last_step: Any, values: dict[str, dict],
-                     fmt: Any) -> list[dict]:
-        """The per-episode rows (with a query design): the robot's measures (method "robot") and
-        each method's final robot-belief KL, at the episode's last step."""
-        if not self.protocol.query_design:
-            return []
-        extra = {**base, **self.columns(plan), "episode": plan.episode, "step": last_step.t}
-        robot = episode_measures(self.task, self.exchanges, last_step.truth.state)
-        rows = [{**extra, "method": ROBOT_ROW_METHOD, "measure": k, "value": fmt(v)} for k, v in robot.items()]
-        rows += [{**extra, "method": m, "measure": "final_robot_belief_kl", "value": fmt(v["robot_belief_kl"])}
-                 for m, v in values.items()]
-        return rows
-
-
-def manifest_entries(protocol: Any) -> dict[str, Any]:
-    """What session.json records of a query design: the conditions with their options, each
-    participant's condition order and per task the human pose of every episode ({} without one)."""
-    if not protocol.query_design:
-        return {}
-    people = []
-    for i, spec in enumerate(protocol.participants):
-        plans = {t: protocol.episode_plan(i, t) for t in protocol.tasks}
-        people.append({"id": spec.id, "condition_order": [c.id for c in protocol.condition_order(i)],
-                       "human_poses": {t: [p.pose or "default" for p in ps] for t, ps in plans.items()}})
-    conditions = protocol.conditions or tuple(protocol.condition_order(0))
-    return {"conditions": [{"id": c.id, "label": c.label, "options": c.options} for c in conditions],
-            "human_poses": {t: list(p) for t, p in protocol.human_poses.items()},
-            "episode_measures": list(EPISODE_MEASURES) + ["final_robot_belief_kl"],
-            "design": people}
-
-
-def needs_ego_classifier(protocol: Any) -> bool:
-    """Whether any condition's policy reads a method's belief (the ego classifier must load)."""
-    return any(needs_ego(opts) for c in protocol.condition_order(0) for opts in c.options.values())

@@ -20,7 +20,7 @@ from study import outputs
 from study.analysis.report import write_report
 from study.errors import UserError
 from study.results import DV
-from study.session.enrolment import check_keylogs, dry_replay
+from study.session.enrolment import check_keylogs, check_web_jobs, dry_replay
 from study.session.executors import run_on_ray
 from study.session.folder import (
     assemble_results,
@@ -51,6 +51,7 @@ def run_study(protocol_path: str | Path | Protocol, out: str | Path | None = Non
     out = Path(out) if out else Path("recordings") / protocol.study
     old = check_out_folder(protocol, out, fresh)
     check_keylogs(protocol)
+    check_web_jobs(protocol, jobs, executor)
     dry_replay(protocol)
     with clean_stop(protocol, out):
         return _run_study(protocol, out, jobs, fresh, report, seed, checkpoints, stream, executor, address, old)
@@ -64,7 +65,8 @@ def _run_study(protocol: Protocol, out: Path, jobs: int, fresh: bool, report: bo
     # spawns nothing (each spawned worker costs seconds of imports before it can say "skipped");
     # a finished participant whose part or recording no longer matches its marker runs again
     finished = finished_participants(protocol, out)
-    job_list = [Job(str(protocol.path), str(out), i, str(checkpoints), seed, stream, bf16)
+    # every worker (pool or Ray) runs this validated protocol object; none reads the file again
+    job_list = [Job(protocol, str(out), i, str(checkpoints), seed, stream, bf16)
                 for i, done in enumerate(finished) if not done]
     t0 = time.perf_counter()
     summaries = [{"participant": s.id, "skipped": True} for s, done in zip(protocol.participants, finished, strict=True)

@@ -1,14 +1,13 @@
 """The simulated tasks, rendered by MuJoCo, and the registry that names them.
 
 A task is one module (a :class:`Task` subclass) plus its line in :data:`REGISTRY`; everything
-else asks the registry (names, display names, presets, model settings), so adding a task touches
-nothing outside its own module.
+else asks the registry (names, display names, presets, model settings, seed keys), so adding a
+task touches nothing outside its own module.
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import Any
 
 from leapt.config import ModelConfig
 from leapt.methods import TRAINABLE
@@ -38,6 +37,22 @@ def task_class(name: str) -> type[Task]:
     return getattr(importlib.import_module(module), cls)
 
 
+def seed_key(name: str) -> int:
+    """The key that seeds task `name` (its class's `seed_key`): the same wherever the task stands
+    in the registry. A task without one, or one whose key another registered task has, is refused."""
+    task_class(name)  # an unknown name: the error that lists the tasks
+    keys = {n: getattr(task_class(n), "seed_key", None) for n in REGISTRY}
+    key, taken = keys[name], sorted(k for n, k in keys.items() if isinstance(k, int) and n != name)
+    if not isinstance(key, int) or isinstance(key, bool):
+        raise ValueError(f"task {name!r} ({REGISTRY[name]}) declares no seed_key; add `seed_key = <int>` to its "
+                         f"class, an int no other task has (taken: {taken})")
+    clash = [n for n, k in keys.items() if k == key and n != name]
+    if clash:
+        raise ValueError(f"tasks {name!r} ({REGISTRY[name]}) and {clash[0]!r} ({REGISTRY[clash[0]]}) both declare "
+                         f"seed_key = {key}; give one of them an int no other task has (taken: {taken})")
+    return key
+
+
 def study_task_names() -> tuple[str, ...]:
     """The tasks participants answer in study sessions (those with a session policy)."""
     return tuple(n for n in REGISTRY if task_class(n).study_task)
@@ -48,7 +63,7 @@ def make_task(name: str, size: int = 64, seg_size: int = 128) -> Task:
     return task_class(name)(size=size, seg_size=seg_size)
 
 
-def make_policy(task: Any, **params: Any) -> RobotPolicy:
+def make_policy(task: Task | str, **params: object) -> RobotPolicy:
     """The scripted session policy for ``task`` (a Task or its name), with policy parameters
     (``policy = "scripted"`` may be given; information-gain policies: study.session.query_policy). Each
     task states its own (`Task.session_policy`)."""
@@ -83,4 +98,4 @@ def train_seed(task: str, method: str) -> int:
 
 
 __all__ = ["CAMERAS", "REGISTRY", "TASK_NAMES", "Step", "Task", "Truth", "make_policy", "make_task", "model_config",
-           "study_task_names", "task_class", "task_names", "train_preset", "train_seed"]
+           "seed_key", "study_task_names", "task_class", "task_names", "train_preset", "train_seed"]

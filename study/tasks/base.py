@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -23,7 +22,7 @@ from participants.base import QueryPrompt
 from study.tasks import scene
 from study.tasks.render import BatchRenderer
 from study.tasks.robot import RobotPolicy
-from study.tasks.types import CollectionPlan, Step, TestPlan, Truth
+from study.tasks.types import CollectionPlan, EvaluationFigures, Step, TestPlan, Truth
 from study.tasks.vocab import Vocab
 
 CAMERAS = ("robot", "human", "world")
@@ -34,22 +33,23 @@ class Task(ABC):
     """Base class: owns the MuJoCo model, renderers, cameras and the step protocol.
 
     A task also declares everything the rest of the project needs to know about it (its display
-    name and colour, training presets and model settings, the evaluation's target, and for a study
-    task its queries, human poses and robot policies), so nothing outside the task branches on its
-    name (docs/ARCHITECTURE.md, "Adding a task")."""
+    name and colour, seed key, training presets and model settings, the evaluation's target and
+    figures, and for a study task its queries, human poses and robot policies), so nothing outside
+    the task branches on its name (docs/ARCHITECTURE.md, "Adding a task")."""
 
     name: str
     display_name: str
+    #: seeds the task's evaluation episodes, their methods and its classifiers' renders: an int no
+    #: other registered task has (`study.tasks.seed_key`), so registering a task re-seeds no other
+    seed_key: int
     colour: tuple[int, int, int] = (99, 99, 99)  #: RGB of the task in figures and the report
-    #: training presets by name ("pilot", "paper"; `leapt.presets.TrainPreset`)
-    presets: dict[str, TrainPreset]
+    presets: dict[str, TrainPreset]  #: training presets by name ("pilot", "paper")
     #: `leapt.models.base.ModelConfig` fields over its defaults: the settings the task's world
     #: models are built and checked with (`study.tasks.model_config`)
     model_settings: dict = {}
     #: initialisation seeds other than 0, per method (fixed before training, never chosen by results)
     train_seeds: dict[str, int] = {}
-    #: the evaluation's target: belief-PT KL minus the exact-sampler limit, nats
-    gap_target: float = 0.2
+    gap_target: float = 0.2  #: the evaluation's target: belief-PT KL minus the exact-sampler limit, nats
     T: int
     vocab: Vocab
     robot_actions: tuple[str, ...]
@@ -68,13 +68,14 @@ class Task(ABC):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._renderer = BatchRenderer(self.model, max(3 * size, 2 * seg_size), max(size, seg_size))
-        self._options = {cam: self._scene_option(cam) for cam in CAMERAS}
+        self._options = {cam: self.scene_option(cam) for cam in CAMERAS}
         self._eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.t = 0
         self.rng = np.random.default_rng(0)
 
     # ---- scene plumbing -------------------------------------------------------------------
-    def _scene_option(self, camera: str) -> mujoco.MjvOption:
+    def scene_option(self, camera: str) -> mujoco.MjvOption:
+        """What `camera`'s seat sees of the scene (an agent never sees its own head)."""
         opt = mujoco.MjvOption()
         opt.geomgroup[:] = 1
         if camera in scene.AGENT_GROUP:
@@ -261,7 +262,7 @@ class Task(ABC):
         raise ValueError(f"no robot policy for task {cls.name!r}: it is not a study task")
 
     @classmethod
-    def policy_param_problem(cls, key: str, value: Any) -> tuple[str, str] | None:
+    def policy_param_problem(cls, key: str, value: object) -> tuple[str, str] | None:
         """(problem, fix) for a bad value of the scripted policy's parameter `key`; None if fine."""
         return None
 
@@ -297,9 +298,9 @@ class Task(ABC):
 
     #: the evaluation also scores per-stream belief accuracy (the False-Belief test's measure)
     belief_accuracy_measured: bool = False
-
-    #: training sizes of this task's evaluation classifiers (`study.instrument.classifiers.TrainConfig`
-    #: fields over its defaults)
+    #: the evaluation's latent PCA figure and sample sheet of this task (None: it gets neither)
+    evaluation_figures: EvaluationFigures | None = None
+    #: its classifiers' training sizes (`study.instrument.classifiers.TrainConfig` fields over the defaults)
     classifier_settings: dict = {}
 
     @abstractmethod
@@ -318,10 +319,10 @@ class Task(ABC):
     streams_hear_dialogue: bool = True
 
     def stream_resampling(self) -> bool | Callable[[dict], bool]:
-        """When belief PT may resample the human streams with the robot particles
-        (`leapt.live.LiveBelief(resample_streams=...)`): at every step where the hidden state is
-        static, never by default; a task whose robot actions move it gives a predicate over a
-        step's arrays that is true where no action moved it into that step."""
+        """When belief PT may resample the human streams with the robot particles (`leapt.live.
+        LiveBelief(resample_streams=...)`): at every step where the hidden state is static, never by
+        default; a task whose robot actions move it gives a predicate over a step's arrays that is
+        true where no action moved it into that step."""
         return self.static_hidden_state
 
     def stream_prior_restarts(self) -> tuple[int, ...]:
@@ -329,17 +330,15 @@ class Task(ABC):
         previous latent; `leapt.live.LiveBelief(stream_prior_restarts=...)`): none by default."""
         return ()
 
-    def stream_rules(self) -> dict[str, Any]:
+    def stream_rules(self) -> dict[str, bool | Callable[[dict], bool] | tuple[int, ...]]:
         """Belief PT's human-stream rules as `leapt.live.LiveBelief` keywords (sessions, evaluation)."""
         return {"resample_streams": self.stream_resampling(), "stream_prior_restarts": self.stream_prior_restarts()}
 
     def human_stream_inputs(self, step: Step, dialogue: bool | None = None) -> dict[str, np.ndarray]:
-        """Inference inputs that belief-PT human streams receive instead of the robot's.
-
-        With ``dialogue`` (default: the task's :attr:`streams_hear_dialogue`) the human hears the
-        robot's query and knows the answer they gave, so the streams get the robot's message and
-        query; without it they get none (message "nothing", query "none"). Tasks override this
-        for what the human does not perceive."""
+        """Inference inputs that belief-PT human streams receive instead of the robot's. With ``dialogue``
+        (default: :attr:`streams_hear_dialogue`) the human hears the robot's query and knows the answer
+        they gave, so the streams get the robot's message and query; without it they get none (message
+        "nothing", query "none"). Tasks override this for what the human does not perceive."""
         if self.streams_hear_dialogue if dialogue is None else dialogue:
             return {}
         return {"message": self.vocab.encode_answer("nothing"), "query": self.vocab.encode_query("none")}

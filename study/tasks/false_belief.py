@@ -7,6 +7,8 @@ where they last saw the drill.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+
 import numpy as np
 
 from leapt.presets import TrainPreset
@@ -55,6 +57,7 @@ class FalseBelief(Task):
 
     name = "false_belief"
     display_name = "False-Belief"
+    seed_key = 2
     colour = (227, 26, 28)
     T = 5
     # paper: 30 episodes x T5, 100 epochs; pilot: 2,760 steps for the world models (at 1,380 the
@@ -231,10 +234,10 @@ class FalseBelief(Task):
                         swap_at=1 if switched else None,
                         hidden=f"drill in {box}, red box at side {side}")
 
-    def test_actor(self, plan: TestPlan):
+    def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
         return lambda step: (("swap_boxes" if plan.swap_at == step.t else "idle"), "none")
 
-    def preview_episode(self, seed: int):
+    def preview_episode(self, seed: int) -> Iterator[Step]:
         step = self.reset(seed, drill_box="red", red_side=0)
         yield step
         for t in range(self.T - 1):

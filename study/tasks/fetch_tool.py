@@ -8,12 +8,21 @@ does so that the perspective-taking model sees the screen from there).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from leapt.presets import TrainPreset
 from study.tasks import scene
-from study.tasks.base import CollectionPlan, Step, Task, TestPlan, Truth, normalise
+from study.tasks.base import (
+    CollectionPlan,
+    EvaluationFigures,
+    Step,
+    Task,
+    TestPlan,
+    Truth,
+    normalise,
+)
 from study.tasks.fetch_tool_policy import FetchToolPolicy
 from study.tasks.fetch_tool_vocab import (
     TOOLS,
@@ -72,6 +81,7 @@ class FetchTool(Task):
 
     name = "fetch_tool"
     display_name = "Fetch-Tool"
+    seed_key = 0
     colour = (106, 61, 154)
     T = 5
     # paper: 100 episodes x T5, 400 epochs. pilot: data that covers the test (balanced, the session
@@ -93,6 +103,11 @@ class FetchTool(Task):
     label_name = "tool"
     label_classes = TOOLS
     static_hidden_state = True  # the instruction on the screen is fixed for the episode
+    # the paper's qualitative figures: at step 1 nothing has been said, at 2 the human has answered
+    # the colour, at 3 the type too (TEST_SCRIPT); the sheet shows the first brown-table episode
+    evaluation_figures = EvaluationFigures(
+        title="Fetch-Tool: PCA of the simulated human's belief latents, by information given",
+        levels={1: "nothing", 2: "colour", 3: "colour + type"}, sheet_hidden="brown_table")
 
     def worldbody_xml(self) -> str:
         desk = "0.55 0.45 0.35 1"
@@ -264,7 +279,7 @@ class FetchTool(Task):
 
     # ---- study and evaluation --------------------------------------------------------------
     @classmethod
-    def session_policy(cls, order=("colour", "type"), **params):
+    def session_policy(cls, order: tuple[str, ...] | list[str] = ("colour", "type"), **params) -> FetchToolPolicy:
         """Ask colour or type (in ``order``) until the answers pin one tool, then fetch it."""
         if params:
             raise ValueError(f"unknown fetch_tool policy parameter(s): {sorted(params)}")
@@ -272,7 +287,7 @@ class FetchTool(Task):
         return FetchToolPolicy(tools, order=tuple(order))
 
     @classmethod
-    def policy_param_problem(cls, key: str, value) -> tuple[str, str] | None:
+    def policy_param_problem(cls, key: str, value: object) -> tuple[str, str] | None:
         """`order`: the scripted robot's question order, distinct queries from colour, type, which."""
         queries = ("colour", "type", "which")
         ok = isinstance(value, list) and value and all(isinstance(q, str) for q in value)
@@ -305,7 +320,7 @@ class FetchTool(Task):
         return TestPlan("honest", reset_seed, {"instruction": i}, "instruction", list(range(len(TOOLS))),
                         hidden=TOOLS[i])
 
-    def test_actor(self, plan: TestPlan):
+    def test_actor(self, plan: TestPlan) -> Callable[[Step], tuple[str, str]]:
         def act(step: Step) -> tuple[str, str]:
             if step.t < len(TEST_SCRIPT):
                 return TEST_SCRIPT[step.t]
@@ -314,7 +329,7 @@ class FetchTool(Task):
 
         return act
 
-    def preview_episode(self, seed: int):
+    def preview_episode(self, seed: int) -> Iterator[Step]:
         step = self.reset(seed, instruction=2)  # brown table
         yield step
         for action, query in (*TEST_SCRIPT, ("fetch:brown_table", "none")):

@@ -41,6 +41,7 @@ class TableAssembly(Task):
 
     name = "table_assembly"
     display_name = "Table-Assembly"
+    seed_key = 1
     colour = (51, 160, 44)
     T = 10
     # paper: 300 episodes x T10, 700 epochs. pilot: the world models 26 epochs at 8 episodes a
@@ -314,7 +315,7 @@ class TableAssembly(Task):
 
     # ---- study and evaluation --------------------------------------------------------------
     @classmethod
-    def session_policy(cls, **params):
+    def session_policy(cls, **params) -> TableAssemblyPolicy:
         """Ask "where", move the table towards the answer, push it down once it is aligned."""
         if params:
             raise ValueError(f"unknown table_assembly policy parameter(s): {sorted(params)}")

@@ -1,5 +1,5 @@
-"""What a task hands out: the ground truth of a step, a step itself, and the plans of a training
-and of an evaluation episode."""
+"""What a task hands out: the ground truth of a step, a step itself, the plans of a training and
+of an evaluation episode, and what the evaluation's qualitative figures show of it."""
 
 from __future__ import annotations
 
@@ -58,3 +58,14 @@ class Step:
     robot_action: str
     truth: Truth
     done: bool = False
+
+
+@dataclass(frozen=True)
+class EvaluationFigures:
+    """A task's qualitative figures in the evaluation (`study.evaluation.figures`): the 2-D PCA of
+    the simulated human's belief latents, coloured by how much the human has been told by each
+    step, and the sample sheet of one episode. A task without one gets neither."""
+
+    title: str  #: the PCA figure's title
+    levels: dict[int, str]  #: step -> the information the dialogue has given by then (the PCA's colours)
+    sheet_hidden: str  #: the hidden-state cell (`TestPlan.hidden`) of the sample sheet's episode: its first

@@ -24,7 +24,11 @@ import numpy as np
 import torch
 
 from leapt.data import to_batch
+from leapt.dataset_io import Dataset
 from leapt.methods import method as method_entry
+from leapt.models.base import WorldModel
+from leapt.perspective import PerspectiveModel
+from study.instrument.classifiers import Classifier
 
 PURITY = 0.9  #: a code belongs to a class when this share of its frames are of that class
 RECON_ACCURACY = 0.9  #: posterior reconstructions that must be classified correctly
@@ -69,7 +73,7 @@ def codebook_purity(codes: np.ndarray, labels: np.ndarray, classes: list[str]) -
 
 
 @torch.no_grad()
-def check_world_model(method: str, model, ds, episodes: np.ndarray, clf, held_out: dict[str, float],
+def check_world_model(method: str, model: WorldModel, ds: Dataset, episodes: np.ndarray, clf: Classifier, held_out: dict[str, float],
                       batch: int = 16) -> ModelCheck:
     """Codebook purity and posterior reconstruction accuracy of a world model."""
 
@@ -99,7 +103,7 @@ def check_world_model(method: str, model, ds, episodes: np.ndarray, clf, held_ou
 
 
 @torch.no_grad()
-def check_perspective(model, ds, episodes: np.ndarray, clf, held_out: dict[str, float]) -> ModelCheck:
+def check_perspective(model: PerspectiveModel, ds: Dataset, episodes: np.ndarray, clf: Classifier, held_out: dict[str, float]) -> ModelCheck:
     """d_chi: the robot's view rendered from the true y at the robot's pose, classified."""
     key = _label_key(ds.arrays)
     true_views = ds.arrays["robot_image"][episodes].reshape(-1, *ds.arrays["robot_image"].shape[2:])

@@ -141,7 +141,7 @@ def _world_checkpoints(task: str, src: Path, names: list[str]) -> dict[str, tupl
     return cks
 
 
-def _heldout_sample(task: str, ds, first: dict, picked: np.ndarray, out: Path):
+def _heldout_sample(task: str, ds: Dataset, first: dict, picked: np.ndarray, out: Path) -> Dataset:
     """Save the held-out episodes `picked` of the training dataset `ds` beside the weights;
     returns that sample."""
 
@@ -154,7 +154,7 @@ def _heldout_sample(task: str, ds, first: dict, picked: np.ndarray, out: Path):
     return sample
 
 
-def _export_world(task: str, name: str, path: Path, ck: dict, sample, picked: np.ndarray, out: Path, dtype: str,
+def _export_world(task: str, name: str, path: Path, ck: dict, sample: Dataset, picked: np.ndarray, out: Path, dtype: str,
                   log: Callable[[str], None] | None) -> Path:
     """Write world model or d_chi `name` in `dtype`, once its held-out figures on `sample` agree
     with the float32 weights'; returns its sidecar."""

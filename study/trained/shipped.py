@@ -38,7 +38,7 @@ from torch import nn
 import leapt
 from leapt.config import config_diff
 from leapt.data import roles_read
-from leapt.dataset_io import DatasetError, load_dataset
+from leapt.dataset_io import Dataset, DatasetError, load_dataset
 from leapt.methods import TRAINABLE
 from leapt.models import ModelConfig
 from leapt.spec import ModalitySpec
@@ -267,7 +267,7 @@ def load_world(folder: Path, task: str, name: str, specs: list | None = None,
     return module.eval(), sidecar
 
 
-def load_classifier(folder: Path, task: str, view: str):
+def load_classifier(folder: Path, task: str, view: str) -> Classifier:
     """A shipped evaluation classifier (`study.instrument.classifiers.Classifier`), after every check."""
 
     name = classifier_name(view)
@@ -296,7 +296,7 @@ def load_classifier(folder: Path, task: str, view: str):
     return Classifier(task, view, classes, model, float(accuracy), n_train, renders, seed)
 
 
-def load_heldout(folder: Path, task: str):
+def load_heldout(folder: Path, task: str) -> Dataset:
     """The held-out episodes shipped with `task` (a `leapt.dataset_io.Dataset`)."""
 
     path = Path(folder) / task / HELDOUT_DIR
@@ -306,7 +306,7 @@ def load_heldout(folder: Path, task: str):
         raise ShippedModelError(f"{path}: {str(err).splitlines()[0]}; re-export with `leapt-study models export`, or run `make models`") from None
 
 
-def world_figures(module: nn.Module, sample, sidecar: dict) -> dict[str, float]:
+def world_figures(module: nn.Module, sample: Dataset, sidecar: dict) -> dict[str, float]:
     """The held-out metrics of `module` on the shipped episodes, computed as training does."""
 
     settings = sidecar.get("preset_settings", {})

@@ -15,9 +15,10 @@ from pathlib import Path
 from torch import nn
 
 from leapt.config import config_diff
+from leapt.spec import ModalitySpec
 from leapt.train import CheckpointError, load_checkpoint
 from study.errors import UserError
-from study.instrument.classifiers import load_stored_classifier
+from study.instrument.classifiers import Classifier, load_stored_classifier
 from study.tasks import model_config
 from study.trained import shipped
 
@@ -49,7 +50,7 @@ def check_folder(root: Path) -> None:
                         f"(or `leapt-study train --preset pilot --task T` and pass --models checkpoints)")
 
 
-def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> tuple[nn.Module, str]:
+def _raw_module(root: Path, task: str, name: str, specs: list[ModalitySpec] | None, preset: str | None) -> tuple[nn.Module, str]:
     """A model from a raw training folder, held to the same rules as a shipped one."""
 
     path = checkpoint_path(task, name, root)
@@ -68,7 +69,7 @@ def _raw_module(root: Path, task: str, name: str, specs, preset: str | None) -> 
     return module.eval(), ck["content_checksum"]
 
 
-def load_module(task: str, name: str, specs=None, root: Path = DEFAULT_MODELS, preset: str | None = None) -> tuple[nn.Module, str]:
+def load_module(task: str, name: str, specs: list[ModalitySpec] | None = None, root: Path = DEFAULT_MODELS, preset: str | None = None) -> tuple[nn.Module, str]:
     """One world model or d_chi of `task` from `root` (either format): (module in eval mode, weights checksum)."""
     root = Path(root)
     if shipped.is_shipped(root):
@@ -77,7 +78,7 @@ def load_module(task: str, name: str, specs=None, root: Path = DEFAULT_MODELS, p
     return _raw_module(root, task, name, specs, preset)
 
 
-def load_task_models(task: str, methods: list[str], specs, root: Path = DEFAULT_MODELS,
+def load_task_models(task: str, methods: list[str], specs: list[ModalitySpec] | None, root: Path = DEFAULT_MODELS,
                      preset: str | None = None) -> TaskModels:
     """Load the methods and d_chi of `task` (eval mode); a one-sentence UserError for any problem."""
     check_folder(root)
@@ -88,7 +89,7 @@ def load_task_models(task: str, methods: list[str], specs, root: Path = DEFAULT_
     return TaskModels(models, perspective, sums)
 
 
-def load_classifier(task: str, view: str, root: Path = DEFAULT_MODELS):
+def load_classifier(task: str, view: str, root: Path = DEFAULT_MODELS) -> Classifier:
     """The evaluation classifier of `task`/`view` from `root` (either format); never trains one."""
 
     root = Path(root)

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from leapt.data import split_episodes
-from leapt.dataset_io import DatasetError, load_dataset
+from leapt.dataset_io import Dataset, DatasetError, load_dataset
 from leapt.methods import PERSPECTIVE, method
 from leapt.train import CheckpointError, load_checkpoint, train
 from study.collect import collect_dataset
@@ -15,7 +15,13 @@ from study.errors import UserError
 from study.instrument.classifiers import Classifier, checkpoint_path
 from study.tasks import model_config, train_preset, train_seed
 from study.trained import shipped
-from study.trained.checks import check_perspective, check_world_model, format_table, write_checks
+from study.trained.checks import (
+    ModelCheck,
+    check_perspective,
+    check_world_model,
+    format_table,
+    write_checks,
+)
 
 
 def _bar(total: int, desc: str):
@@ -26,7 +32,7 @@ def _bar(total: int, desc: str):
 
 def train_task_models(task: str, methods: list[str], preset_name: str, data: Path, out: Path, *,
                       seed: int | None = None, epochs: int | None = None, resume: bool = True,
-                      collect_if_missing: bool = True, classifiers: Path | None = None):
+                      collect_if_missing: bool = True, classifiers: Path | None = None) -> Dataset:
     """Train `methods` (world models and/or "perspective") of `task` on the dataset at `data`,
     checkpoints to `out/<method>.pt`. A missing dataset is collected first when allowed.
 
@@ -115,7 +121,7 @@ def _world_classifier(task: str, root: Path):
         return None
 
 
-def _classes_without_code(task: str, method: str, ds, out: Path, clf) -> list[str]:
+def _classes_without_code(task: str, method: str, ds: Dataset, out: Path, clf: Classifier | None) -> list[str]:
     """Classes of `task` that own no q(h | y) code in the checkpoint at `out` (empty without a
     classifier `clf`: then nothing is re-seeded, as said before training)."""
 
@@ -139,7 +145,7 @@ def _record_attempt(out: Path, method: str, seed: int, lost: list[str]) -> None:
 
 
 def run_checks(task: str, methods: list[str], data: Path, out: Path, classifiers: Path | None = None,
-               ds=None) -> list:
+               ds: Dataset | None = None) -> list[ModelCheck]:
     """The check table of `task`'s trained models (study.trained.checks), printed, written to
     `out/checks.json`, with a warning per failed check. Needs the task's classifiers."""
     import sys

@@ -69,7 +69,7 @@ class Checker:
                                 f"remove it or use one of {sorted(allowed)}")
 
 
-def number(c: Checker, key: str, v: Any) -> float:
+def number(c: Checker, key: str, v: object) -> float:
     """A scripted parameter: a finite number within PARAM_RANGES[name]."""
     name = key.rsplit(".", 1)[1]
     if not isinstance(v, int | float) or isinstance(v, bool):
@@ -82,7 +82,7 @@ def number(c: Checker, key: str, v: Any) -> float:
     return x
 
 
-def unique_id(c, table: dict, where: str, seen: set[str], what: str) -> str:
+def unique_id(c: Checker, table: dict, where: str, seen: set[str], what: str) -> str:
     """The `id` of `table`: a valid id (study.session.protocol.load.id_problem) not used before in `seen`."""
     value = c.get(table, "id", where, str)
     if (problem := id_problem(value)) is not None:

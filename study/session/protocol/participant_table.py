@@ -1,13 +1,17 @@
-"""The participants of a protocol: [[participants]] (scripted or key-log) and
+"""The participants of a protocol: [[participants]] (scripted, key-log or web) and
 [[participant_groups]] (many scripted participants drawn from distributions)."""
 
 from __future__ import annotations
 
+import hashlib
+import ipaddress
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from participants.keylog import UNBOUND
+from participants.web.texts import CONSENT
 from study.session.protocol.checks import (
     ID_RULE,
     MAX_SEED,
@@ -20,18 +24,38 @@ from study.session.protocol.checks import (
 
 
 @dataclass(frozen=True)
+class WebOptions:
+    """What a web participant's page shows and where it is served (study.web, participants.web)."""
+
+    practice: bool = True  # a practice episode before each task's episodes
+    consent: str | None = None  # the text of a consent box to tick first (None: none is asked)
+    instructions: dict[str, str] = field(default_factory=dict)  # task -> its instructions (else the default)
+    debrief: str | None = None  # the last page's text (None: the default)
+    port: int = 8765  # 0: any free port
+    host: str = "127.0.0.1"  # another interface needs the token (LEAPT_WEB_TOKEN or generated)
+
+
+@dataclass(frozen=True)
 class ParticipantSpec:
-    """One participant: scripted (with parameters) or a key log per task to replay."""
+    """One participant: scripted (with parameters), a key log per task to replay, or a person in a
+    browser (`web`; `keylogs` are then where its logs are written, default the session folder)."""
 
     id: str
-    kind: str  # "scripted" | "keylog"
+    kind: str  # "scripted" | "keylog" | "web"
     seed: int
     params: dict[str, float] = field(default_factory=dict)
     keylogs: dict[str, Path] = field(default_factory=dict)
+    web: WebOptions | None = None
+    #: the protocol checksum its key logs carry when they were recorded under another protocol file
+    #: (`recorded_under`: that file's sha256, or "unbound"); None: this protocol's
+    recorded_under: str | None = None
 
 
 SCRIPTED_KEYS = {"seed", "rt_median", "rt_sigma", "rt_min", "coarse_rate", "error_rate"}
-PARTICIPANT_KEYS = {"scripted": {"id", "kind", "seed", "params"}, "keylog": {"id", "kind", "seed", "keylogs"}}
+WEB_KEYS = {"practice", "consent", "instructions", "debrief", "port", "host"}
+PARTICIPANT_KEYS = {"scripted": {"id", "kind", "seed", "params"},
+                    "keylog": {"id", "kind", "seed", "keylogs", "recorded_under"},
+                    "web": {"id", "kind", "seed", "keylogs", *WEB_KEYS}}
 
 
 def participants(c: Checker, raw: dict, tasks: tuple[str, ...], base: Path,
@@ -48,7 +72,7 @@ def participants(c: Checker, raw: dict, tasks: tuple[str, ...], base: Path,
         pid = unique_id(c, p, where, seen, "participant")
         kind = c.get(p, "kind", where, str)
         if kind not in PARTICIPANT_KEYS:
-            raise c.fail(f"{where}.kind", f"unknown kind {kind!r}", 'use "scripted" or "keylog"')
+            raise c.fail(f"{where}.kind", f"unknown kind {kind!r}", 'use "scripted", "keylog" or "web"')
         for key in sorted(p.keys() - PARTICIPANT_KEYS[kind]):
             other = next(k for k, keys in PARTICIPANT_KEYS.items() if key in keys)
             raise c.fail(f"{where}.{key}", f"is only used by kind = {other!r} participants, this one is {kind!r}",
@@ -59,8 +83,12 @@ def participants(c: Checker, raw: dict, tasks: tuple[str, ...], base: Path,
             c.no_unknown(params, SCRIPTED_KEYS - {"seed"}, f"{where}.params")
             values = {k: number(c, f"{where}.params.{k}", v) for k, v in params.items()}
             out.append(ParticipantSpec(pid, kind, seed, params=values))
+        elif kind == "web":
+            out.append(ParticipantSpec(pid, kind, seed, keylogs=_web_logs(c, p, where, tasks, base),
+                                       web=_web_options(c, p, where, tasks)))
         else:
-            out.append(ParticipantSpec(pid, kind, seed, keylogs=_keylog_paths(c, p, where, tasks, base)))
+            out.append(ParticipantSpec(pid, kind, seed, keylogs=_keylog_paths(c, p, where, tasks, base),
+                                       recorded_under=_recorded_under(c, p, where, base)))
     return tuple(out)
 
 
@@ -181,5 +209,64 @@ def _keylog_paths(c: Checker, p: dict, where: str, tasks: tuple[str, ...], base:
         if not full.is_file():
             raise c.fail(f"{where}.keylogs.{t}", f"key log {rel!r} does not exist",
                          "record one with `leapt-study record` or fix the path")
+        paths[t] = full
+    return paths
+
+
+def _recorded_under(c: Checker, p: dict, where: str, base: Path) -> str | None:
+    """The checksum a key-log participant's logs must carry: that of the protocol file named by
+    `recorded_under` (e.g. the protocol its web session ran under), "unbound" for logs recorded
+    without --protocol, or None (this protocol's)."""
+    rel = c.get(p, "recorded_under", where, str, required=False, default=None)
+    if rel is None or rel == UNBOUND:
+        return rel
+    full = Path(rel) if Path(rel).is_absolute() else base / rel
+    if not full.is_file() and (Path.cwd() / rel).is_file():
+        full = Path.cwd() / rel
+    if not rel or not full.is_file():
+        raise c.fail(f"{where}.recorded_under", f"protocol file {rel!r} does not exist",
+                     f'give the protocol the logs were recorded under, or "{UNBOUND}" for logs recorded without one')
+    return hashlib.sha256(full.read_bytes()).hexdigest()
+
+
+def _web_options(c: Checker, p: dict, where: str, tasks: tuple[str, ...]) -> WebOptions:
+    """A web participant's page: practice, consent, instructions, debrief, port and host."""
+    consent = c.get(p, "consent", where, (bool, str), required=False, default=False)
+    if isinstance(consent, str) and not consent.strip():
+        raise c.fail(f"{where}.consent", "is empty", "give the consent text, true for the default text, or leave it out")
+    instructions = c.get(p, "instructions", where, dict, required=False, default={})
+    for t, text in instructions.items():
+        if t not in tasks:
+            raise c.fail(f"{where}.instructions.{t}", f"is not a task of this study {list(tasks)}", "remove it or fix the name")
+        if not isinstance(text, str) or not text.strip():
+            raise c.fail(f"{where}.instructions.{t}", f"must be a non-empty text, got {text!r}", "write the instructions")
+    debrief = c.get(p, "debrief", where, str, required=False, default=None)
+    if debrief is not None and not debrief.strip():
+        raise c.fail(f"{where}.debrief", "is empty", "write the debrief text or leave it out")
+    host = c.get(p, "host", where, str, required=False, default="127.0.0.1")
+    if host != "localhost":
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            raise c.fail(f"{where}.host", f"{host!r} is not an IP address", 'give one, e.g. "127.0.0.1" (the default)') from None
+    return WebOptions(practice=c.get(p, "practice", where, bool, required=False, default=True),
+                      consent=CONSENT if consent is True else (consent or None),
+                      instructions=dict(instructions), debrief=debrief,
+                      port=c.int_in(p, "port", where, 0, 65535, required=False, default=8765), host=host)
+
+
+def _web_logs(c: Checker, p: dict, where: str, tasks: tuple[str, ...], base: Path) -> dict[str, Path]:
+    """Where a web participant's key logs go, per task, when the protocol says (relative paths:
+    from the protocol's folder); the rest go to the session folder (study.web.people)."""
+    logs = c.get(p, "keylogs", where, dict, required=False, default={})
+    paths = {}
+    for t, rel in logs.items():
+        if t not in tasks:
+            raise c.fail(f"{where}.keylogs.{t}", f"is not a task of this study {list(tasks)}", "remove it or fix the name")
+        if not isinstance(rel, str) or not rel.endswith(".jsonl") or "\0" in rel:
+            raise c.fail(f"{where}.keylogs.{t}", f"must be the path of a .jsonl file, got {rel!r}", "fix it")
+        full = Path(rel) if Path(rel).is_absolute() else base / rel
+        if full.is_dir():
+            raise c.fail(f"{where}.keylogs.{t}", f"{rel!r} is a folder", "give the path of a .jsonl file")
         paths[t] = full
     return paths
