@@ -67,8 +67,10 @@ def test_the_zsh_script_is_a_compdef_of_every_command(tmp_path):
     # (some images ship zsh without its function files: then there is no completion system to load into)
     if subprocess.run(["zsh", "-f", "-c", "autoload -U +X compinit"], capture_output=True).returncode:
         pytest.skip("this zsh has no completion system (compinit's function file is absent); text checks only")
+    # shtab >= 1.14 registers from a precmd hook (before the next prompt): run the hooks as a prompt would
     load = (f"autoload -U compinit && compinit -u -d {tmp_path / 'zcompdump'}\n"
-            f'eval "$(<{path})"\nprint -- "${{_comps[leapt-study]}}"')
+            f'eval "$(<{path})"\nfor hook in $precmd_functions; do $hook; done\n'
+            'print -- "${_comps[leapt-study]}"')
     done = subprocess.run(["zsh", "-f", "-c", load], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == re.search(r"compdef (\S+) -N leapt-study", text).group(1), done.stderr
 
