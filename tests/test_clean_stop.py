@@ -25,9 +25,7 @@ class SignalledArgument:
 
     @classmethod
     def from_param(cls, obj: SignalledArgument) -> int:
-        os.kill(os.getpid(), obj.sig)
-        for _ in range(1000):  # the handler runs at the next bytecode
-            pass
+        os.kill(os.getpid(), obj.sig)  # the handler runs as this call returns, inside ctypes' conversion
         return 0
 
 

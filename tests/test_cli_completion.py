@@ -64,9 +64,6 @@ def test_the_zsh_script_is_a_compdef_of_every_command(tmp_path):
     path.write_text(text)
     subprocess.run(["zsh", "-n", str(path)], check=True)
     # as ~/.zshrc loads it: after compinit, `eval "$(leapt-study completion zsh)"` registers the function
-    # (some images ship zsh without its function files: then there is no completion system to load into)
-    if subprocess.run(["zsh", "-f", "-c", "autoload -U +X compinit"], capture_output=True).returncode:
-        pytest.skip("this zsh has no completion system (compinit's function file is absent); text checks only")
     # shtab >= 1.14 registers from a precmd hook (before the next prompt): run the hooks as a prompt would
     load = (f"autoload -U compinit && compinit -u -d {tmp_path / 'zcompdump'}\n"
             f'eval "$(<{path})"\nfor hook in $precmd_functions; do $hook; done\n'

@@ -39,6 +39,14 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def is_unspecified(host: str) -> bool:
+    """Whether `host` is the any-interface address (IPv4 or IPv6), which a browser cannot open."""
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_unspecified
+    except ValueError:
+        return False
+
+
 def new_token() -> str:
     """A per-session access token (URL-safe, 128 bits)."""
     return secrets.token_urlsafe(16)
@@ -92,7 +100,7 @@ class WebServer:
     @property
     def url(self) -> str:
         """The page's address (with ``?token=`` when the server has one)."""
-        host = socket.gethostname() if self.host in ("0.0.0.0", "::") else self.host  # every interface
+        host = socket.gethostname() if is_unspecified(self.host) else self.host  # every interface: name this machine
         host = f"[{host}]" if ":" in host and not host.startswith("[") else host
         return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
 
