@@ -108,6 +108,14 @@ def captioned(frame: np.ndarray, caption: list[str] | tuple[str, ...] = ()) -> n
     return np.concatenate([img, band], axis=0)
 
 
+def png_bytes(rgb: np.ndarray) -> bytes:
+    """An RGB uint8 view as PNG bytes (BGR for OpenCV)."""
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError("could not encode the view as PNG")
+    return buf.tobytes()
+
+
 def write_view(path: Path, frame: np.ndarray, caption: list[str] | tuple[str, ...] = ()) -> None:
     """Write an RGB view to ``path`` as PNG (BGR for OpenCV) at least ``VIEW_MIN`` pixels a side,
     with ``caption`` beneath it (:func:`captioned`), atomically."""

@@ -32,13 +32,18 @@ def _module_tree(path: Path) -> ast.Module | None:
         return None
 
 
+def _assigned_name(node: ast.stmt) -> str | None:
+    """The name a statement `name = ...` or `name: T = ...` assigns (None for any other statement)."""
+    target = node.target if isinstance(node, ast.AnnAssign) else (
+        node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
+    return target.id if isinstance(target, ast.Name) else None
+
+
 def _registry_in_source() -> dict[str, str]:
     """The `REGISTRY = {...}` literal of study/tasks/__init__.py."""
     tree = _module_tree(TASKS_DIR / "__init__.py")
     for node in tree.body if tree else ():
-        target = node.target if isinstance(node, ast.AnnAssign) else (
-            node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
-        if isinstance(target, ast.Name) and target.id == "REGISTRY" and node.value is not None:
+        if _assigned_name(node) == "REGISTRY" and node.value is not None:
             return dict(ast.literal_eval(node.value))
     raise RuntimeError(f"{TASKS_DIR / '__init__.py'}: no `REGISTRY = {{...}}` literal to read the task names from")
 
@@ -89,9 +94,7 @@ def declares_study_task(entry: str) -> bool | None:
     if cls is None:
         return None
     for node in cls.body:
-        target = node.target if isinstance(node, ast.AnnAssign) else (
-            node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
-        if isinstance(target, ast.Name) and target.id == "study_task" and isinstance(node.value, ast.Constant):
+        if _assigned_name(node) == "study_task" and isinstance(node.value, ast.Constant):
             return bool(node.value.value)
     bases = [b.id for b in cls.bases if isinstance(b, ast.Name)]
     return False if bases == ["Task"] and len(cls.bases) == 1 else None

@@ -1,8 +1,9 @@
 """Protocol texts of the protocol tests: the smoke protocol, a participant group to append to it,
-and the edits that change one value of it."""
+the edits that change one value of it, and the toy tests' two-participant protocol."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -34,3 +35,27 @@ def write(tmp_path: Path, text: str, name: str = "bad.toml") -> Path:
     f = tmp_path / name
     f.write_text(text)
     return f
+
+
+def toy(study_id: str, task: str, methods: list[str], episodes: int, particles: int) -> str:
+    """A protocol of two scripted participants (T01, T02) on one task, as the toy tests run it."""
+    return f"""
+[study]
+id = "{study_id}"
+seed = 3
+tasks = ["{task}"]
+methods = {json.dumps(methods)}
+episodes_per_task = {episodes}
+particles = {particles}
+model_preset = "pilot"
+
+[[participants]]
+id = "T01"
+kind = "scripted"
+seed = 1
+
+[[participants]]
+id = "T02"
+kind = "scripted"
+seed = 2
+"""

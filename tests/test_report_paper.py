@@ -29,7 +29,7 @@ from study.analysis.report import (
 )
 from study.analysis.report_figures import box_plot, choose_scale, curve_plot, step_curves
 from study.analysis.report_load import load_results, load_session
-from study.analysis.report_policy import MEASURE_NAMES, POLICY_MEASURES, query_policy_blocks
+from study.analysis.report_policy import MEASURE_NAMES, POLICY_MEASURES, query_policy_section
 from study.errors import UserError
 
 
@@ -199,7 +199,7 @@ def test_query_policy_text_uses_display_names(tmp_path):
     and p adjustment by its display name, none by its code name."""
     folder = copy_active_slice(tmp_path / "active")
     session = load_session(folder)
-    blocks = query_policy_blocks(load_results(folder, session), session, session.methods, "results.csv")
+    blocks, _ = query_policy_section(load_results(folder, session), session, session.methods, "results.csv")
     texts = [t for b in blocks for t in (b.text, b.caption, *(b.headers or []), *(c for r in b.rows or [] for c in r))
              if t]
     code = [*names.METHODS, *MEASURE_NAMES, "information_gain", "bonf", "bayes"]

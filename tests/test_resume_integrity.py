@@ -135,22 +135,22 @@ def _cut(path: Path) -> None:
     path.write_bytes(data[: len(data) // 2])
 
 
-def _edit(path: Path) -> None:
+def _edit_cell(path: Path, column: str, new: str, other: str) -> None:
+    """Set ``column`` of the first row to ``new`` (``other`` where it already holds ``new``)."""
     rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8"))))
-    i = rows[0].index("value")
-    rows[1][i] = "0.5" if rows[1][i] != "0.5" else "0.25"
+    i = rows[0].index(column)
+    rows[1][i] = new if rows[1][i] != new else other
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(rows)
     path.write_text(buf.getvalue(), encoding="utf-8")
+
+
+def _edit(path: Path) -> None:
+    _edit_cell(path, "value", "0.5", "0.25")
 
 
 def _edit_trials(path: Path) -> None:
-    rows = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8"))))
-    i = rows[0].index("response_time")
-    rows[1][i] = "9.5" if rows[1][i] != "9.5" else "8.5"
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows(rows)
-    path.write_text(buf.getvalue(), encoding="utf-8")
+    _edit_cell(path, "response_time", "9.5", "8.5")
 
 
 @pytest.mark.parametrize("damaged, spoil", [("parts/S01.csv", _cut), ("parts/S01.csv", _edit), ("S01.rrd", _cut),
@@ -196,23 +196,15 @@ def test_trials_csv_has_one_row_per_exchange_and_a_data_dictionary(finished):
     assert sidecar["task"]["Levels"] == {"fetch_tool": "Fetch-Tool", "table_assembly": "Table-Assembly"}
 
 
-def test_results_are_assembled_only_from_parts_that_match_their_markers(session):
-    (session / "results.csv").unlink()
-    _edit(session / "parts" / "S02.csv")
+@pytest.mark.parametrize("table, part, pid, spoil", [("results.csv", "S02.csv", "S02", _edit),
+                                                      ("trials.csv", "S01.trials.csv", "S01", _edit_trials)],
+                         ids=["results", "trials"])
+def test_tables_are_assembled_only_from_parts_that_match_their_markers(session, table, part, pid, spoil):
+    (session / table).unlink()
+    spoil(session / "parts" / part)
     with pytest.raises(UserError) as err:
         folder.assemble_results(load_protocol(SMOKE), session)
-    part, done = session / "parts" / "S02.csv", session / "parts" / "S02.done"
-    assert str(err.value) == (f"{part}: does not match the sha256 in {done} (missing, cut short or edited), so "
-                              "results.csv was not written; run the same command again to run S02 again")
-    assert not (session / "results.csv").exists()
-
-
-def test_trials_are_assembled_only_from_parts_that_match_their_markers(session):
-    (session / "trials.csv").unlink()
-    _edit_trials(session / "parts" / "S01.trials.csv")
-    with pytest.raises(UserError) as err:
-        folder.assemble_results(load_protocol(SMOKE), session)
-    part, done = session / "parts" / "S01.trials.csv", session / "parts" / "S01.done"
-    assert str(err.value) == (f"{part}: does not match the sha256 in {done} (missing, cut short or edited), so "
-                              "results.csv was not written; run the same command again to run S01 again")
-    assert not (session / "trials.csv").exists()
+    path, done = session / "parts" / part, session / "parts" / f"{pid}.done"
+    assert str(err.value) == (f"{path}: does not match the sha256 in {done} (missing, cut short or edited), so "
+                              f"results.csv was not written; run the same command again to run {pid} again")
+    assert not (session / table).exists()

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
+import protocol_env
 import pytest
 import torch
 from synthetic import TINY, make_dataset, tiny_preset
@@ -212,26 +213,7 @@ def test_a_study_session_runs_the_toy_method(toy_models, tmp_path):
     from study.cli import main
 
     protocol = tmp_path / "toy.toml"
-    protocol.write_text(f"""
-[study]
-id = "toy_method"
-seed = 3
-tasks = ["{TOY_TASK}"]
-methods = ["{NAME}", "baseline_d"]
-episodes_per_task = 1
-particles = 4
-model_preset = "pilot"
-
-[[participants]]
-id = "T01"
-kind = "scripted"
-seed = 1
-
-[[participants]]
-id = "T02"
-kind = "scripted"
-seed = 2
-""")
+    protocol.write_text(protocol_env.toy("toy_method", TOY_TASK, [NAME, "baseline_d"], episodes=1, particles=4))
     out = tmp_path / "study"
     assert main(["run", str(protocol), "--out", str(out), "--models", str(toy_models / "checkpoints"), "--jobs", "1"]) == 0
     df = pd.read_csv(out / "results.csv")

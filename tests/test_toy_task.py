@@ -4,9 +4,8 @@ is collected, trained, given its classifiers, run in a study session and evaluat
 
 from __future__ import annotations
 
-import json
-
 import pandas as pd
+import protocol_env
 import pytest
 
 from study.cli import main
@@ -14,26 +13,7 @@ from study.recording.verify import read_entities, verify_recording
 
 TOY = "toy_ball"
 METHODS = ["leapt_transformer", "leapt_gru", "baseline_s", "baseline_d"]
-PROTOCOL = f"""
-[study]
-id = "toy"
-seed = 3
-tasks = ["{TOY}"]
-methods = {json.dumps(METHODS)}
-episodes_per_task = 2
-particles = 8
-model_preset = "pilot"
-
-[[participants]]
-id = "T01"
-kind = "scripted"
-seed = 1
-
-[[participants]]
-id = "T02"
-kind = "scripted"
-seed = 2
-"""
+PROTOCOL = protocol_env.toy("toy", TOY, METHODS, episodes=2, particles=8)
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ import pytest
 
 from participants.keylog import read_keylog
 from participants.web.board import Board
-from participants.web.server import WebServer
+from participants.web.server import WebServer, is_loopback, is_unspecified
 from study.errors import UserError
 from study.session.protocol.load import load_protocol
 
@@ -227,3 +227,13 @@ def test_web_options_and_the_jobs_rule(tmp_path):
     check_web_jobs(p, 1, "local")
     with pytest.raises(UserError, match="--jobs 1"):
         check_web_jobs(p, 2, "local")
+
+
+@pytest.mark.parametrize("host, loopback, unspecified", [
+    ("127.0.0.1", True, False), ("localhost", True, False), ("::1", True, False), ("[::1]", True, False),
+    ("0.0.0.0", False, True), ("::", False, True), ("[::]", False, True),
+    ("192.0.2.7", False, False), ("lab-tablet.local", False, False)])
+def test_which_addresses_are_loopback_and_which_every_interface(host, loopback, unspecified):
+    """Loopback needs no token; every other address does, and an any-interface one is shown to the
+    person as this machine's name (a browser cannot open 0.0.0.0)."""
+    assert is_loopback(host) is loopback and is_unspecified(host) is unspecified

@@ -11,12 +11,12 @@ module.
 
 from __future__ import annotations
 
-import torch
 from torch import Tensor
 
 from leapt.dists import Gaussian, balanced_kl
 from leapt.methods import SHARED, Method
 from leapt.models.base import ModelConfig, WorldModel
+from leapt.models.mssm import MSSMModel
 from leapt.nets import mlp
 from leapt.spec import ModalitySpec
 
@@ -51,12 +51,9 @@ class ToyFilter(WorldModel):
         return loss, {"loss": float(loss.detach()), "rec_x": float(rec_x.detach().mean()),
                       "rec_y": float(rec_y.detach().mean()), "kl_z": float(raw.mean())}
 
-    def _belief(self, feat: Tensor, prev: dict | None, ctx: dict[str, Tensor]) -> dict[str, Tensor]:
-        q = Gaussian.from_params(self.post_z(feat))
-        return {"z": q.sample_with(self.fixed_noise(ctx, "z", lambda: torch.randn_like(q.mean)))}
-
-    def world_latent(self, particles: dict[str, Tensor]) -> Tensor:
-        return particles["z"]
+    # the live filter step is Baseline-S's: sample z_t from q(z_t | feat) with the fixed noise
+    _belief = MSSMModel._belief
+    world_latent = MSSMModel.world_latent
 
     def posterior_world(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """The posterior latents the check table decodes, ``[B, T, ...]``."""

@@ -6,3 +6,6 @@ and the server); `app` is the HTTP app; `server` runs it in a background thread;
 the `Participant` a session asks. Nothing here imports the study: the session hands over rendered
 PNG bytes and text.
 """
+
+DEFAULT_PORT = 8765  # fixed, so that an open tab finds a restarted server at the same address
+LOOPBACK = "127.0.0.1"  # where the page is served unless told otherwise

@@ -17,7 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-MAX_RT = 86_400.0  # seconds, as participants.keylog.MAX_RT
+from participants.keylog import MAX_RT, VIA
+
 WAIT_S = 0.25  # the session thread wakes this often while it waits (so Ctrl-C is not held up)
 
 
@@ -155,7 +156,7 @@ class Board:
             if (not isinstance(client_rt, int | float) or isinstance(client_rt, bool)
                     or not math.isfinite(client_rt) or not 0 <= client_rt <= MAX_RT):
                 return "bad_rt"
-            self._answers[step_id] = Answer(step_id, key, via if via in ("click", "key") else "click",
+            self._answers[step_id] = Answer(step_id, key, via if via in VIA else "click",
                                             float(client_rt), self.clock())
             self._cond.notify_all()
             return "accepted"

@@ -24,15 +24,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from participants.base import Participant, QueryPrompt, Response, describe_action
-from participants.keyboard import captioned
+from participants.keyboard import captioned, png_bytes
 from participants.keylog import PRACTICE_EPISODE, KeyEvent, KeyLogWriter
 from participants.replay import ResumedAnswers
+from participants.web import DEFAULT_PORT, LOOPBACK
 from participants.web.board import Board
-from participants.web.server import DEFAULT_PORT, LOOPBACK, WebServer
+from participants.web.server import WebServer
 from participants.web.texts import DEBRIEF
 
 
@@ -60,10 +60,7 @@ def png_data_url(png: bytes) -> str:
 
 def frame_png(frame: np.ndarray) -> bytes:
     """A prompt's own frame as PNG, enlarged to a size a person can read."""
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(captioned(frame), cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise OSError("could not encode the view as PNG")
-    return buf.tobytes()
+    return png_bytes(captioned(frame))
 
 
 def _write_json(path: Path, obj: dict[str, Any]) -> None:

@@ -17,11 +17,10 @@ import time
 
 import uvicorn
 
+from participants.web import DEFAULT_PORT, LOOPBACK
 from participants.web.app import make_app
 from participants.web.board import Board
 
-DEFAULT_PORT = 8765  # fixed, so that an open tab finds a restarted server at the same address
-LOOPBACK = "127.0.0.1"
 START_S = 20.0
 
 

@@ -28,8 +28,7 @@ from scipy import stats as sps
 
 from study.analysis.anova import mauchly_chi2, orthonormal_contrasts
 from study.analysis.mixed import MixedFit
-from study.analysis.posthoc import PADJUST_METHODS
-from study.errors import UserError
+from study.analysis.posthoc import adjust_p
 
 OMNIBUS = "omnibus"
 CHUNK_VALUES = 4_000_000  # simulated values generated at once (memory: 32 MB)
@@ -162,8 +161,7 @@ def power_curve(model: PowerModel, sizes: list[int], sims: int, seed: int, alpha
                 progress: Callable[[], None] | None = None) -> list[PowerRow]:
     """`power_at` for every number of participants; each size draws from its own generator
     (seed, stream, n), so a size's result does not depend on the others asked for."""
-    if padjust not in PADJUST_METHODS:
-        raise UserError(f"--padjust must be one of {', '.join(PADJUST_METHODS)}, got {padjust!r}.")
+    adjust_p([], padjust)  # an unknown method is refused before any simulation
     rows = []
     for n in sizes:
         rows += power_at(model, n, sims, np.random.default_rng([seed, stream, n]), alpha, padjust)

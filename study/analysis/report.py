@@ -24,7 +24,7 @@ from study.analysis.mixed import MixedFit
 from study.analysis.report_figures import MARKER, FigureFiles, box_figure, curve_figure
 from study.analysis.report_load import load_results, load_session, load_trials, recording_problems
 from study.analysis.report_mixed import fit_task, methods_blocks, mixed_blocks, omnibus_line
-from study.analysis.report_policy import query_policy_blocks
+from study.analysis.report_policy import query_policy_section
 from study.analysis.report_render import (
     Block,
     number_blocks,
@@ -265,7 +265,7 @@ def build_blocks(folder: Path, padjust: str = "bonf") -> tuple[str, list[Block]]
         else:
             blocks += _task_blocks(df, res, mixed[task], task, methods, session.dv)
         blocks += answers.answer_blocks(df, trials, task, methods, session.dv)
-    blocks += _policy_captions(query_policy_blocks(df, session, methods, source, padjust))
+    blocks += _policy_captions(query_policy_section(df, session, methods, source, padjust)[0])
     return f"{TITLE}: {session.study}", number_blocks(blocks)
 
 

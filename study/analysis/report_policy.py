@@ -118,14 +118,14 @@ def policy_target_rows(df: pd.DataFrame, task: str, conditions: list[str], resul
     return rows
 
 
-def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: list[str], source: str,
-                        padjust: str = "bonf") -> list[Block]:
+def query_policy_section(df: pd.DataFrame, session: SessionManifest, methods: list[str], source: str,
+                         padjust: str = "bonf") -> tuple[list[Block], dict[str, list[list[str]]]]:
     """The "Query policies" section (sessions with a query design): per task, the robot's
     per-episode measures by condition and human pose, a one-way repeated-measures ANOVA over the
     policy conditions for each measure (and for each method's final robot-belief KL), and the
-    query-policy targets."""
+    query-policy targets; and those targets' rows (`policy_target_rows`) by task."""
     if not session.query_design or "condition" not in df.columns:
-        return []
+        return [], {}
     conditions = [c["id"] for c in session.design["conditions"]]
     labels = {c["id"]: condition_label(c) for c in session.design["conditions"]}
     blocks = [Block("heading", "Query policies"),
@@ -135,23 +135,26 @@ def query_policy_blocks(df: pd.DataFrame, session: SessionManifest, methods: lis
                     "one-way repeated-measures ANOVA over the policy conditions with the same machinery as "
                     f"above ({apa.PADJUST_NAMES.get(padjust, padjust)}-adjusted paired post-hocs). Formula: docs/MODELS.md, \"Query policies\".")]
     if len(conditions) < 2:
-        return blocks + [Block("para", "Only one policy condition: nothing to compare.")]
+        return blocks + [Block("para", "Only one policy condition: nothing to compare.")], {}
     roles = condition_roles(session)
     robot = df[df["method"] == ROBOT_METHOD]
+    targets: dict[str, list[list[str]]] = {}
     for task in session.tasks:
-        blocks += _policy_task_blocks(df, robot[robot["task"] == task], task, methods, conditions,
-                                      labels, roles, source, padjust)
-    return blocks
+        task_blocks, targets[task] = _policy_task_blocks(df, robot[robot["task"] == task], task, methods,
+                                                         conditions, labels, roles, source, padjust)
+        blocks += task_blocks
+    return blocks, targets
 
 
 def _policy_task_blocks(df: pd.DataFrame, sub: pd.DataFrame, task: str, methods: list[str],
                         conditions: list[str], labels: dict[str, str], roles: dict[str, str],
-                        source: str, padjust: str) -> list[Block]:
-    """One task's part of the "Query policies" section (`sub`: the task's robot rows)."""
+                        source: str, padjust: str) -> tuple[list[Block], list[list[str]]]:
+    """One task's part of the "Query policies" section (`sub`: the task's robot rows) and its
+    target rows."""
     title = display(task)
     blocks = [Block("heading", f"{title}: query policies")]
     if sub.empty:
-        return blocks + [Block("para", "No per-episode measures for this task.")]
+        return blocks + [Block("para", "No per-episode measures for this task.")], []
     blocks.append(_pose_table(sub, conditions))
     measure_blocks, results = _policy_measure_blocks(df, task, conditions, labels, source, padjust)
     blocks += measure_blocks
@@ -160,7 +163,7 @@ def _policy_task_blocks(df: pd.DataFrame, sub: pd.DataFrame, task: str, methods:
     if targets:
         blocks += [Block("heading", f"{title}: targets", level=3),
                    Block("table", headers=["Target", "Measured", "Verdict"], rows=targets)]
-    return blocks
+    return blocks, targets
 
 
 def _pose_table(sub: pd.DataFrame, conditions: list[str]) -> Block:

@@ -80,7 +80,13 @@ def _md_note(note: str) -> list[str]:
 
 def render_markdown(title: str, blocks: list[Block], fig_dir: str, out: Path) -> str:
     """The report as markdown; figures are written as SVG and PNG under out/fig_dir."""
-    lines = [f"# {title}", ""]
+    return "\n".join([f"# {title}", "", *markdown_lines(blocks, fig_dir, out)])
+
+
+def markdown_lines(blocks: list[Block], fig_dir: str, out: Path) -> list[str]:
+    """The blocks as markdown lines, each block followed by a blank line; figures are written as
+    SVG and PNG under out/fig_dir, rrd links are relative to `out`."""
+    lines: list[str] = []
     for b in blocks:
         if b.kind == "heading":
             lines += ["#" * b.level + " " + b.text, ""]
@@ -101,7 +107,7 @@ def render_markdown(title: str, blocks: list[Block], fig_dir: str, out: Path) ->
                 vector = f" Vector version: [{svg_name(b.name)}]({fig_dir}/{svg_name(b.name)})."
             lines += [*_md_label(b), f"![{b.caption or b.text}]({fig_dir}/{b.name})", "",
                       *_md_note((b.note + vector).strip())]
-    return "\n".join(lines)
+    return lines
 
 
 def _rel(path: str, out: Path) -> str:

@@ -19,13 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from participants.keylog import UNBOUND, KeyLogHeader
+from participants.web import DEFAULT_PORT, LOOPBACK
 from study.errors import Stopped, UserError
 from study.outputs import check_output_file
 from study.registry import study_task_names
 from study.session.protocol.checks import MAX_SEED, id_problem
 from study.session.protocol.schema import MAX_EPISODES
-
-DEFAULT_PORT = 8765  # participants.web.server.DEFAULT_PORT (not imported: --help stays fast)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,8 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     web.add_argument("--web", action="store_true", help="the person answers in a web page instead of the terminal")
     web.add_argument("--port", type=int, default=DEFAULT_PORT,
                      help=f"with --web: the page's port (default {DEFAULT_PORT}; 0: any free port)")
-    web.add_argument("--host", default="127.0.0.1",
-                     help="with --web: the interface to serve on (default 127.0.0.1; any other needs the "
+    web.add_argument("--host", default=LOOPBACK,
+                     help=f"with --web: the interface to serve on (default {LOOPBACK}; any other needs the "
                           "token, generated and printed unless --token gives one; an SSH tunnel is safer)")
     web.add_argument("--token", default=None, help="with --web: the access token every request must carry")
     web.add_argument("--no-practice", action="store_true", help="with --web: no practice episode first")
@@ -80,7 +79,7 @@ def protocol_checksum(path: Path | None) -> str:
 
 def _check_web_args(args: argparse.Namespace) -> None:
     if not args.web:
-        for flag, given in (("--port", args.port != DEFAULT_PORT), ("--host", args.host != "127.0.0.1"),
+        for flag, given in (("--port", args.port != DEFAULT_PORT), ("--host", args.host != LOOPBACK),
                             ("--token", args.token is not None), ("--no-practice", args.no_practice)):
             if given:
                 raise UserError(f"{flag} is for a session in a browser; add --web or leave out {flag}")

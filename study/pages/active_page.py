@@ -6,18 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from study.analysis import apa
 from study.analysis.report_load import ROBOT_METHOD, load_results, load_session
-from study.analysis.report_policy import (
-    POLICY_MEASURES,
-    condition_roles,
-    policy_analysis,
-    policy_means,
-    policy_target_rows,
-    query_policy_blocks,
-)
-from study.analysis.report_render import Block
-from study.errors import UserError
+from study.analysis.report_policy import policy_means, query_policy_section
+from study.analysis.report_render import markdown_lines
 from study.manifest import SessionManifest
 from study.names import display
 from study.pages.text import f2, md_table
@@ -39,20 +30,10 @@ def _design_text(session: SessionManifest) -> str:
             f"autocast {session.autocast}. The query cost is fixed in the protocol before any result: {cost}.")
 
 
-def _verdicts(df, session: SessionManifest, source: str) -> list[str]:
-    """One row per task and target, from the report's own target rows."""
-    conditions = [c["id"] for c in session.design["conditions"]]
-    roles = condition_roles(session)
-    body = []
-    for task in session.tasks:
-        results = {}
-        for measure, _ in POLICY_MEASURES:
-            try:
-                results[measure] = policy_analysis(df, task, measure, conditions, source)
-            except UserError:
-                continue
-        for target, measured, verdict in policy_target_rows(df, task, conditions, results, roles):
-            body.append([display(task), target, measured, f"**{verdict}**"])
+def _verdicts(session: SessionManifest, targets: dict[str, list[list[str]]]) -> list[str]:
+    """One row per task and target, from the report's own target rows (`query_policy_section`)."""
+    body = [[display(task), target, measured, f"**{verdict}**"]
+            for task in session.tasks for target, measured, verdict in targets.get(task, [])]
     return md_table(["task", "target", "measured", "verdict"], body)
 
 
@@ -80,6 +61,7 @@ def render(root: Path) -> str:
     session = load_session(folder)
     df = load_results(folder, session)
     source = (FOLDER / "results.csv").as_posix()
+    blocks, targets = query_policy_section(df, session, session.methods, source)
     wide_ok = all(not policy_means(df, t, "useless_queries", [c["id"] for c in session.design["conditions"]]).empty
                   for t in session.tasks)
     lines = ["# Query policies: results (`protocols/active.toml`)", "",
@@ -98,21 +80,9 @@ def render(root: Path) -> str:
              "## Verdict on the targets", "",
              "The model-driven robot must ask fewer useless queries than the scripted one (significant), be no "
              "worse on correct final actions, and stay within 10 % of the Bayes-driven robot on each measure.", "",
-             *_verdicts(df, session, source), ""]
+             *_verdicts(session, targets), ""]
     if wide_ok:
         lines += ["Where the conditions differ, by human pose:", "", *_pose_lines(df, session), ""]
-    blocks = query_policy_blocks(df, session, session.methods, source)
-    lines += _blocks_markdown(blocks)
+    lines += markdown_lines(blocks, "", folder)
     return "\n".join(lines).rstrip("\n") + "\n"
 
-
-def _blocks_markdown(blocks: list[Block]) -> list[str]:
-    out: list[str] = []
-    for b in blocks:
-        if b.kind == "heading":
-            out += ["#" * b.level + " " + b.text, ""]
-        elif b.kind == "para":
-            out += [b.text, ""]
-        elif b.kind == "table":
-            out += [apa.markdown_table(list(b.headers or []), [list(r) for r in b.rows or []]), ""]
-    return out

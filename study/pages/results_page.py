@@ -80,7 +80,7 @@ def _target_table(task: str, evs: list[Evaluation], rows: list[TargetRow]) -> li
              f"{f3(r.mean)} ± {f3(r.sd)}" if np.isfinite(r.sd) else f3(r.mean),
              f"[{f3(r.low)}, {f3(r.high)}]", target_text(r.key), f"**{r.verdict}**",
              f"{r.seeds_met} of {sum(c is not None for c in r.per_seed)}"]
-            for r in rows if r.key.startswith(f"{task}/") and target_text(r.key) != "–"]
+            for r in rows if target_text(r.key) != "–"]  # rows: the task's own (render)
     return [f"### {display(task)}", "", *md_table(head, body), ""]
 
 

@@ -114,20 +114,24 @@ def _read_marker(done: Path, record: bool) -> dict | None:
     return marker
 
 
+def _checked_files(out: Path, participant: str, marker: dict, record: bool) -> list[tuple[Path, str]]:
+    """The files a marker holds checksums of, each with its sha256 there (the recording: with `record`)."""
+    files = [(out / "parts" / f"{participant}.csv", marker["part_sha256"]),
+             (trials_part(out, participant), marker["trials_sha256"])]
+    if record:
+        files.append((out / f"{participant}.rrd", marker["recording_sha256"]))
+    return files
+
+
 def damage(protocol: Protocol, out: Path, participant: str) -> list[str]:
     """What does not match a finished participant's marker, one phrase per file (empty: intact)."""
-    parts = out / "parts"
-    done = parts / f"{participant}.done"
+    done = out / "parts" / f"{participant}.done"
     record = protocol.record != "none"
     marker = _read_marker(done, record)
     if marker is None:
         return [f"{done}: holds no checksums of the part and recording (damaged, or written by an older version)"]
-    files = [(parts / f"{participant}.csv", marker["part_sha256"]),
-             (trials_part(out, participant), marker["trials_sha256"])]
-    if record:
-        files.append((out / f"{participant}.rrd", marker["recording_sha256"]))
     found = []
-    for path, want in files:
+    for path, want in _checked_files(out, participant, marker, record):
         got = _sha256(path)
         if got != want:
             found.append(f"{path}: " + ("is missing or cannot be read" if got is None
@@ -157,16 +161,15 @@ def check_parts(protocol: Protocol, out: Path) -> None:
     """Before results.csv and trials.csv are assembled: every participant's parts match its
     marker, else one sentence and neither table."""
     for spec in protocol.participants:
-        part, done = out / "parts" / f"{spec.id}.csv", out / "parts" / f"{spec.id}.done"
+        done = out / "parts" / f"{spec.id}.done"
         marker = _read_marker(done, record=False)
-        bad = None if marker is None else next(
-            (path for path, key in ((part, "part_sha256"), (trials_part(out, spec.id), "trials_sha256"))
-             if _sha256(path) != marker[key]), None)
         if marker is None:
             problem = f"{done}: is missing or holds no checksums"
-        elif bad is not None:
-            problem = f"{bad}: does not match the sha256 in {done} (missing, cut short or edited)"
         else:
-            continue
+            bad = next((path for path, want in _checked_files(out, spec.id, marker, record=False)
+                        if _sha256(path) != want), None)
+            if bad is None:
+                continue
+            problem = f"{bad}: does not match the sha256 in {done} (missing, cut short or edited)"
         raise UserError(f"{problem}, so results.csv was not written; run the same command again to run "
                         f"{spec.id} again")

@@ -37,7 +37,7 @@ from study.recording.verify import verify_recording
 from study.recording.writer import SessionRecording, dialog_entry
 from study.session.design import TaskDesign
 from study.session.dialogue import DialogueStep, dialogue_steps, exchange_columns, trial_columns
-from study.session.enrolment import make_participant, practice_plan
+from study.session.enrolment import PracticePlan, make_participant, practice_plan
 from study.session.integrity import write_marker
 from study.session.loaded_models import classifier, task_models
 from study.session.protocol.load import EpisodePlan, ParticipantSpec, Protocol
@@ -155,7 +155,7 @@ def run_episode(run: Run, task: Task, participant: Participant, lives: dict[str,
     rows += design.episode_rows(plan, run.base(task.name), d.step, values, _fmt)  # d: the episode's last step
     key = (task.name, plan.episode)
     try:
-        if not getattr(plan, "practice", False) and run.table.add(key, rows):  # practice: trials.csv only
+        if not isinstance(plan, PracticePlan) and run.table.add(key, rows):  # practice: trials.csv only
             run.written.append(key)
         run.trials.add(key, trials)
     except ValueError:
@@ -166,9 +166,9 @@ def run_episode(run: Run, task: Task, participant: Participant, lives: dict[str,
 
 def trial_row(run: Run, task: str, plan: EpisodePlan, talk: dict[str, str]) -> dict[str, str | int]:
     """One row of trials.csv (study.results.TRIAL_FIELDS): the exchange and where it happened.
-    Practice is what the episode's plan says (False where the protocol marks no practice)."""
+    Practice: whether the episode is a practice one (study.session.enrolment.practice_plan)."""
     return {**run.base(task), "condition": plan.condition.id, "human_pose": plan.pose or "default",
-            "episode": plan.episode, **talk, "practice": str(bool(getattr(plan, "practice", False)))}
+            "episode": plan.episode, **talk, "practice": str(isinstance(plan, PracticePlan))}
 
 
 def run_task(run: Run, task_name: str) -> None:

@@ -64,7 +64,6 @@ def check_models(protocol: Protocol, models: Path) -> dict:
     return checksums
 
 
-
 def model_paths(protocol: Protocol, models: Path) -> list[str]:
     """Every model file a session of `protocol` reads from `models`, relative to it (shipped
     layout or a raw training folder, as study.trained.store reads them): what session.json

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import copy
 
-import cv2
 import numpy as np
 
 from participants.base import QueryPrompt
+from participants.keyboard import png_bytes
 from study.tasks.base import Task
 from study.tasks.render import BatchRenderer
 
@@ -39,10 +39,7 @@ class SeatView:
 
     def png(self, prompt: QueryPrompt | None = None) -> bytes:
         """:meth:`frame` as PNG bytes."""
-        ok, buf = cv2.imencode(".png", cv2.cvtColor(self.frame(prompt), cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise OSError("could not encode the seat's view as PNG")
-        return buf.tobytes()
+        return png_bytes(self.frame(prompt))
 
     def close(self) -> None:
         """Free the renderer (idempotent)."""

@@ -17,7 +17,13 @@ from study.session.protocol.checks import MAX_SEED, Checker, id_problem
 from study.session.protocol.participant_table import ParticipantSpec
 from study.session.protocol.robot_table import Condition, human_poses, robot_tables
 from study.session.protocol.robot_table import conditions as design_conditions
-from study.session.protocol.schema import MAX_EPISODES, MAX_PARTICLES, RECORD_MODES, check_schema
+from study.session.protocol.schema import (
+    MAX_EPISODES,
+    MAX_PARTICLES,
+    RECORD_MODES,
+    StudyTable,
+    check_schema,
+)
 
 METHODS = names.METHODS
 __all__ = ["MAX_EPISODES", "MAX_PARTICLES", "MAX_SEED", "METHODS", "RECORD_MODES", "EpisodePlan", "Protocol",
@@ -52,26 +58,16 @@ def williams_orders(k: int) -> list[list[int]]:
 
 
 @dataclass(frozen=True)
-class Protocol:
-    """A validated protocol."""
+class Protocol(StudyTable):
+    """A validated protocol: the [study] table's values (:class:`StudyTable`) and the rest."""
 
     path: Path
     sha256: str
-    study: str
-    description: str
-    seed: int
-    tasks: tuple[str, ...]
-    methods: tuple[str, ...]
-    episodes_per_task: int
-    particles: int
-    counterbalance: str
-    preset: str
     robot: dict[str, dict[str, Any]]
     participants: tuple[ParticipantSpec, ...]
     raw: dict
     conditions: tuple[Condition, ...] = ()  # the robot-policy factor ([[robot.conditions]]); () = none
     human_poses: dict[str, tuple[str, ...]] = field(default_factory=dict)  # [human_poses], cycled per episode
-    record: str = "full"  # RECORD_MODES
 
     @property
     def query_design(self) -> bool:
@@ -127,17 +123,14 @@ def load_protocol(path: str | Path) -> Protocol:
     robot = robot_tables(c, raw, st.methods)
     conditions = design_conditions(c, raw, st.tasks, st.methods, robot)
     poses = human_poses(c, raw, st.tasks)
-    participants = schema.participants
     designed = conditions or poses or any(o.get("policy", "scripted") != "scripted" for o in robot.values())
-    replayed = [p.id for p in participants if p.kind == "keylog"]
+    replayed = [p.id for p in schema.participants if p.kind == "keylog"]
     if designed and replayed:
         raise c.fail("participants", f"key-log participants ({', '.join(replayed[:3])}) cannot take part in a study "
                      "with query policies, policy conditions or varied human poses (their logs answer the scripted "
                      "robot at the default poses)", "use scripted participants or remove those options")
     return Protocol(
-        path=path, sha256=hashlib.sha256(schema.data).hexdigest(), study=st.id, description=st.description,
-        seed=st.seed, tasks=st.tasks, methods=st.methods, episodes_per_task=st.episodes_per_task,
-        particles=st.particles, counterbalance=st.counterbalance, preset=st.preset,
-        robot={t: robot.get(t, {}) for t in st.tasks}, participants=participants, raw=raw,
-        conditions=conditions, human_poses=poses, record=st.record,
+        **vars(st), path=path, sha256=hashlib.sha256(schema.data).hexdigest(),
+        robot={t: robot.get(t, {}) for t in st.tasks}, participants=schema.participants, raw=raw,
+        conditions=conditions, human_poses=poses,
     )

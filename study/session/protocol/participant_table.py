@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from participants.keylog import UNBOUND
+from participants.web import DEFAULT_PORT, LOOPBACK
 from participants.web.texts import CONSENT
 from study.session.protocol.checks import (
     ID_RULE,
@@ -31,8 +32,8 @@ class WebOptions:
     consent: str | None = None  # the text of a consent box to tick first (None: none is asked)
     instructions: dict[str, str] = field(default_factory=dict)  # task -> its instructions (else the default)
     debrief: str | None = None  # the last page's text (None: the default)
-    port: int = 8765  # 0: any free port
-    host: str = "127.0.0.1"  # another interface needs the token (LEAPT_WEB_TOKEN or generated)
+    port: int = DEFAULT_PORT  # 0: any free port
+    host: str = LOOPBACK  # another interface needs the token (LEAPT_WEB_TOKEN or generated)
 
 
 @dataclass(frozen=True)
@@ -243,7 +244,7 @@ def _web_options(c: Checker, p: dict, where: str, tasks: tuple[str, ...]) -> Web
     debrief = c.get(p, "debrief", where, str, required=False, default=None)
     if debrief is not None and not debrief.strip():
         raise c.fail(f"{where}.debrief", "is empty", "write the debrief text or leave it out")
-    host = c.get(p, "host", where, str, required=False, default="127.0.0.1")
+    host = c.get(p, "host", where, str, required=False, default=LOOPBACK)
     if host != "localhost":
         try:
             ipaddress.ip_address(host)
@@ -252,7 +253,7 @@ def _web_options(c: Checker, p: dict, where: str, tasks: tuple[str, ...]) -> Web
     return WebOptions(practice=c.get(p, "practice", where, bool, required=False, default=True),
                       consent=CONSENT if consent is True else (consent or None),
                       instructions=dict(instructions), debrief=debrief,
-                      port=c.int_in(p, "port", where, 0, 65535, required=False, default=8765), host=host)
+                      port=c.int_in(p, "port", where, 0, 65535, required=False, default=DEFAULT_PORT), host=host)
 
 
 def _web_logs(c: Checker, p: dict, where: str, tasks: tuple[str, ...], base: Path) -> dict[str, Path]:

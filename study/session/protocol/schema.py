@@ -36,9 +36,9 @@ STUDY_KEYS = {"id", "description", "seed", "tasks", "methods", "episodes_per_tas
 
 @dataclass(frozen=True)
 class StudyTable:
-    """The [study] table, checked."""
+    """The [study] table, checked (the first fields of :class:`study.session.protocol.load.Protocol`)."""
 
-    id: str
+    study: str  # its id
     description: str
     seed: int
     tasks: tuple[str, ...]
